@@ -1,0 +1,82 @@
+"""Small stateful policies written once for one env and for a batch of envs.
+
+A scripted controller subclasses :class:`ComponentPolicy` and writes two pure pieces over
+components (floats for one env, ``(N,)`` arrays for a batch, see :mod:`smc_gym.backend`):
+
+* ``initial_state() -> list[float]``: its internal states (integrators, observers, gains);
+* ``law(o, s, xp) -> (u, s_next)``: the control from the observation components ``o`` and
+  the states ``s``, and the states of the next step.
+
+It may use only what the environment observes, the nominal model (``env.nominal``) and the
+control period (``env.dt``); never the true parameters or disturbances.
+"""
+
+from __future__ import annotations
+
+from typing import Any, Protocol, runtime_checkable
+
+import numpy as np
+
+from smc_gym.backend import ARRAY, SCALAR
+
+
+@runtime_checkable
+class Policy(Protocol):
+    def reset(self, indices: Any = None) -> None: ...
+
+    def act(self, obs: np.ndarray) -> np.ndarray: ...
+
+
+def env_facts(env: Any) -> tuple[Any, float, int | None, Any]:
+    """(nominal model, dt, num_envs or None, unwrapped env) of a single or vector env."""
+    num_envs = getattr(env, "num_envs", None)
+    base = env.unwrapped if hasattr(env, "unwrapped") else env
+    nominal = getattr(base, "nominal", None)
+    dt = getattr(base, "dt", None)
+    if dt is None:
+        raise TypeError(f"policy needs an smc_gym env (with .dt and .nominal), got {type(env).__name__}")
+    return nominal, float(dt), num_envs, base
+
+
+class ComponentPolicy:
+    """Base of scripted controllers; see the module docstring."""
+
+    name: str = ""
+
+    def __init__(self, env: Any, gains: Any = None) -> None:
+        self.nominal, self.dt, self.num_envs, self._env = env_facts(env)
+        self.gains = gains
+        self.xp = SCALAR if self.num_envs is None else ARRAY
+        self.action_space = env.single_action_space if self.num_envs is not None else env.action_space
+        self.state: list = []
+        self.reset()
+
+    # -------------------------------------------------------------- written by subclasses
+    def initial_state(self) -> list[float]:
+        return []
+
+    def law(self, o, s, xp):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    # ------------------------------------------------------------------------- interface
+    def reset(self, indices: Any = None) -> None:
+        """Reset the internal states of all envs, or of the selected indices/mask of a batch."""
+        init = self.initial_state()
+        if self.num_envs is None:
+            self.state = [float(v) for v in init]
+        elif indices is None or not self.state:
+            self.state = [np.full(self.num_envs, float(v)) for v in init]
+        else:
+            for comp, v in zip(self.state, init):
+                comp[indices] = v
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        if self.num_envs is None:
+            u, self.state = self.law(np.asarray(obs, dtype=np.float64).tolist(), self.state, SCALAR)
+            return np.array(u, dtype=np.float64)
+        o = np.asarray(obs, dtype=np.float64)
+        u, self.state = self.law(list(o.T), self.state, ARRAY)
+        return np.stack(u, axis=1)
+
+    def __call__(self, obs: np.ndarray) -> np.ndarray:
+        return self.act(obs)

@@ -1,0 +1,13 @@
+"""Cart-pole baselines of seed 004 (spec cartpole.md section 6)."""
+
+from agents.cartpole.ftsmc_sta import FTSMCSTA, FTSMCSTAGains
+from agents.cartpole.gftsmc import GFTSMC, GFTSMCGains
+from agents.cartpole.tsmc import TSMC, TSMCGains
+
+POLICIES = {
+    "tsmc": TSMC.build,
+    "gftsmc": GFTSMC.build,
+    "ftsmc_sta": FTSMCSTA.build,
+}
+
+__all__ = ["FTSMCSTA", "FTSMCSTAGains", "GFTSMC", "GFTSMCGains", "POLICIES", "TSMC", "TSMCGains"]

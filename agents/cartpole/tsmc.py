@@ -1,0 +1,40 @@
+"""Terminal sliding-mode control, "nominal TSC" of seed 004 Sec. II (spec 6.1).
+
+    s = edot + beta sig(e)^(q/p)
+    u = -(1/g0) [ f0 - thetaddot_d + beta (q/p) |e|^(q/p - 1) edot + (l_d + gamma) sign(s) ]
+
+The paper writes f, g (eq. 5); these contain the unknown parts, so the nominal f0, g0 are
+used [spec 6, R]. Singularity guard [C]: in the factor |e|^(q/p-1) only, |e| is replaced by
+max(|e|, eps_e), eps_e = 1e-6 (caps the factor at ~52); e itself is unchanged in s.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from agents.cartpole.common import CartPolePolicy
+from smc_gym.backend import sig
+
+
+@dataclass(frozen=True)
+class TSMCGains:
+    beta: float = 1.0
+    p: int = 7
+    q: int = 5
+    l_d: float = 1.1  # disturbance bound (rad/s^2)
+    gamma: float = 5.0  # reaching margin (rad/s^2)
+    eps_e: float = 1e-6  # singularity guard (rad) [C]
+
+
+class TSMC(CartPolePolicy):
+    name = "cartpole/tsmc"
+    gains_cls = TSMCGains
+
+    def law(self, o, s, xp):
+        g = self.gains
+        e, ed, rdd, f0, g0 = self.errors(o, xp)
+        r = g.q / g.p
+        sv = ed + g.beta * sig(e, r, xp)
+        ae = xp.maximum(xp.abs(e), g.eps_e)
+        nu = f0 - rdd + g.beta * r * ae ** (r - 1.0) * ed + (g.l_d + g.gamma) * xp.sign(sv)
+        return [-nu / g0], s

@@ -1,0 +1,57 @@
+"""Registry of policies by stable name ``"<plant>/<controller>"``.
+
+Each plant package ``agents.<plant>`` holds a table ``POLICIES = {name: factory}`` (a
+callable ``factory(env, **kwargs)``), imported lazily on first use, so adding a plant edits
+no shared file. Extra entries can be added at run time with :func:`register_policy`.
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Callable
+from typing import Any
+
+from smc_gym.errors import UnknownPolicyError
+
+PLANTS = ("cartpole", "qtr", "hover", "usv")
+_EXTRA: dict[str, Callable[..., Any]] = {}
+
+
+def _table(plant: str) -> dict[str, Callable[..., Any]]:
+    try:
+        mod = importlib.import_module(f"agents.{plant}")
+    except ModuleNotFoundError as exc:
+        if exc.name and exc.name.startswith(f"agents.{plant}"):
+            return {}
+        raise
+    return getattr(mod, "POLICIES", {})
+
+
+def register_policy(name: str, factory: Callable[..., Any]) -> None:
+    """Register ``factory(env, **kwargs)`` under ``name`` (``"plant/controller"``)."""
+    if "/" not in name:
+        raise ValueError(f"policy names are 'plant/controller', got {name!r}")
+    _EXTRA[name] = factory
+
+
+def list_policies(plant: str | None = None) -> list[str]:
+    names = []
+    for p in PLANTS if plant is None else (plant,):
+        names += [f"{p}/{k}" for k in _table(p)]
+    names += [n for n in _EXTRA if plant is None or n.startswith(plant + "/")]
+    return names
+
+
+def make_policy(name: str, env: Any, **kwargs: Any) -> Any:
+    """Build the policy ``name`` for ``env`` (a single env, or a vector env for the batched form).
+
+    ``kwargs`` are the controller's gains/switches (e.g. ``beta=40.0``); unknown ones raise a
+    TypeError naming the allowed ones.
+    """
+    if name in _EXTRA:
+        return _EXTRA[name](env, **kwargs)
+    plant, _, ctrl = name.partition("/")
+    table = _table(plant) if plant in PLANTS else {}
+    if ctrl not in table:
+        raise UnknownPolicyError(f"unknown policy {name!r}; registered policies: {list_policies()}")
+    return table[ctrl](env, **kwargs)

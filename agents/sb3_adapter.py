@@ -1,0 +1,36 @@
+"""An adapter with SB3's ``predict`` signature, so scripted and learned policies share one path."""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+
+class SB3Predictor:
+    """Wraps a policy with ``reset()``/``act(obs)`` as an SB3 ``PolicyPredictor``.
+
+    ``predict(obs, state, episode_start, deterministic) -> (action, state)``; an
+    ``episode_start`` that is True resets the policy's internal states (all of them for one
+    env, the flagged indices for a batched policy). Scripted policies are deterministic, so
+    ``deterministic`` is accepted and ignored.
+    """
+
+    def __init__(self, policy: Any) -> None:
+        self.policy = policy
+
+    def predict(
+        self,
+        observation: np.ndarray,
+        state: tuple[np.ndarray, ...] | None = None,
+        episode_start: np.ndarray | None = None,
+        deterministic: bool = False,
+    ) -> tuple[np.ndarray, tuple[np.ndarray, ...] | None]:
+        if episode_start is not None:
+            es = np.asarray(episode_start, dtype=bool)
+            if getattr(self.policy, "num_envs", None) is None:
+                if es.any():
+                    self.policy.reset()
+            elif es.any():
+                self.policy.reset(np.flatnonzero(es))
+        return self.policy.act(observation), state

@@ -1,0 +1,71 @@
+"""Two arithmetic backends so that one copy of every equation serves floats and batches.
+
+Hot code (plant right-hand sides, measurement models, controllers) is written over state
+*components* with plain arithmetic plus the few functions of a backend ``xp``:
+
+* ``SCALAR``: components are Python floats; functions from :mod:`math` (fast for one env:
+  numpy calls on tiny arrays cost ~1 us each, far more than the arithmetic);
+* ``ARRAY``: components are numpy arrays of shape ``(N,)``, one entry per env of a batch.
+
+``sig(x, a, xp)`` is the signed power ``sign(x) |x|^a`` with ``sign(0) = 0``, used for every
+fractional power of a signed quantity (never ``x ** (p/q)``, which is NaN for x < 0).
+"""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+
+
+def _sign_scalar(x: float) -> float:
+    return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else 0.0)
+
+
+def _clip_scalar(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else (hi if x > hi else x)
+
+
+SCALAR = SimpleNamespace(
+    name="scalar",
+    sin=math.sin,
+    cos=math.cos,
+    tan=math.tan,
+    sqrt=math.sqrt,
+    exp=math.exp,
+    log=math.log,
+    log1p=math.log1p,
+    tanh=math.tanh,
+    atan2=math.atan2,
+    abs=abs,
+    sign=_sign_scalar,
+    clip=_clip_scalar,
+    minimum=min,
+    maximum=max,
+)
+
+ARRAY = SimpleNamespace(
+    name="array",
+    sin=np.sin,
+    cos=np.cos,
+    tan=np.tan,
+    sqrt=np.sqrt,
+    exp=np.exp,
+    log=np.log,
+    log1p=np.log1p,
+    tanh=np.tanh,
+    atan2=np.arctan2,
+    abs=np.abs,
+    sign=np.sign,
+    clip=np.clip,
+    minimum=np.minimum,
+    maximum=np.maximum,
+)
+
+
+def sig(x, a: float, xp=SCALAR):
+    """Signed power ``sign(x) * |x|**a`` (sign(0) = 0); ``a = 0`` gives ``sign(x)``."""
+    if a == 0.0:
+        return xp.sign(x)
+    return xp.sign(x) * xp.abs(x) ** a

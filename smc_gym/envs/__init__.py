@@ -1,0 +1,1 @@
+"""Thin Gymnasium glue, one module per plant, and the PettingZoo USV env."""

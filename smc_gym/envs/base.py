@@ -1,0 +1,330 @@
+"""The base of every single-agent smc-gym environment: the glue between plant and task.
+
+A plant env declares its state/observation/action tables, a settings schema and a handful
+of pure hooks written over state components with a backend ``xp`` (see
+:mod:`smc_gym.backend`); this class does the rest, identically for every plant:
+
+* settings: schema default < scenario setting < explicit kwarg, validated before anything runs;
+* ``reset(seed=...)``: one random stream (``self.np_random``); draws, in this order, the
+  scenario's initial state, the reference values, the episode's random parameters
+  (``_sample_params``), then per-step measurement noise in blocks (same numbers as one draw
+  per step);
+* ``step``: action validation (shape, numeric, finite -> else ``InvalidActionError``, a
+  ``ValueError``), clipping to the action Box, RK4 with ``substeps`` sub-steps and the
+  control held, sensors, reward, divergence check, truncation at the scenario's duration;
+* ``info``: ``t``, ``state``, ``reference``, ``control``, ``disturbance`` (+ plant extras),
+  every value a fresh array. After step k: ``t = t_(k+1)``, ``state`` and ``reference`` at
+  ``t_(k+1)``, ``control`` the u applied over ``[t_k, t_(k+1))``.
+
+A state that turns non-finite or leaves ``state_bounds`` ends the episode
+(``terminated=True``, ``info["diverged"] = True``) and the last finite observation is
+returned; nothing non-finite leaves the env.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from smc_gym.backend import SCALAR
+from smc_gym.config import Param, resolve_settings
+from smc_gym.dynamics.integrators import rk4
+from smc_gym.errors import ConfigError, InvalidActionError
+from smc_gym.scenarios import Scenario, resolve_scenario
+
+NOISE_BLOCK = 1024  # steps of measurement noise drawn at once (same stream as per-step draws)
+
+
+def validate_action(action: Any, low: np.ndarray, high: np.ndarray, env_id: str) -> np.ndarray:
+    """Check shape, dtype and finiteness, then clip to [low, high]; raise a clear ValueError."""
+    shape = low.shape
+    try:
+        raw = np.asarray(action)
+    except Exception as exc:  # noqa: BLE001 - anything unconvertible is a bad action
+        raise InvalidActionError(f"{env_id}: action must be a real array of shape {shape}, got {action!r}") from exc
+    if raw.dtype.kind not in "iuf":
+        raise InvalidActionError(
+            f"{env_id}: action must be a real (int or float) array of shape {shape}, "
+            f"got dtype {raw.dtype} ({action!r})"
+        )
+    if raw.shape != shape:
+        raise InvalidActionError(
+            f"{env_id}: action must have shape {shape} (physical units, Box {low.tolist()}..{high.tolist()}), "
+            f"got shape {raw.shape}"
+        )
+    a = raw.astype(np.float64, copy=False)
+    if not np.isfinite(a).all():
+        raise InvalidActionError(f"{env_id}: action must be finite, got {a.tolist()}")
+    return np.minimum(np.maximum(a, low), high)
+
+
+class SMCEnv(gym.Env):
+    """Base class; see the module docstring. Subclasses set the class variables and hooks."""
+
+    metadata: ClassVar[dict] = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
+
+    env_id: ClassVar[str] = "smc_gym/Base-v0"
+    plant: ClassVar[str] = ""
+    state_names: ClassVar[tuple[str, ...]] = ()  # "name [unit]"
+    obs_names: ClassVar[tuple[str, ...]] = ()
+    action_names: ClassVar[tuple[str, ...]] = ()
+    position_index: ClassVar[tuple[int, ...]] = ()  # state entries the reference tracks
+    default_dt: ClassVar[float] = 0.01  # control period (s)
+    default_substeps: ClassVar[int] = 1  # RK4 sub-steps per control period
+    noise_dim: ClassVar[int] = 0  # standard-normal draws per step for the sensors
+    state_bounds: ClassVar[tuple[float, ...] | None] = None  # |x_i| above this -> diverged
+    schema: ClassVar[dict[str, Param]] = {}
+
+    def __init__(
+        self,
+        scenario: str | Scenario | None = None,
+        *,
+        dt: float | None = None,
+        duration: float | None = None,
+        substeps: int | None = None,
+        render_mode: str | None = None,
+        **kwargs: Any,
+    ) -> None:
+        self.scenario: Scenario = resolve_scenario(scenario, self.plant)
+        self.cfg: dict[str, Any] = resolve_settings(
+            self.schema, self.scenario.settings, kwargs, f"{self.env_id} (scenario {self.scenario.name!r})"
+        )
+        self.dt = float(_positive("dt", self.default_dt if dt is None else dt, self.env_id))
+        self.duration = float(_positive("duration", self.scenario.duration if duration is None else duration, self.env_id))
+        self.substeps = int(self.default_substeps if substeps is None else substeps)
+        if self.substeps < 1:
+            raise ConfigError(f"{self.env_id}: substeps must be an integer >= 1, got {substeps!r}")
+        self.max_steps = max(1, int(round(self.duration / self.dt)))
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(f"{self.env_id}: render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.render_mode = render_mode
+
+        self._configure()  # plant: parameters, limits (from self.cfg)
+        high = np.asarray(self.action_high(), dtype=np.float64)
+        self._act_low, self._act_high = -high, high
+        self.action_space = spaces.Box(-high, high, dtype=np.float64)
+        n_obs = len(self.obs_names)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float64)
+        self._n_state = len(self.state_names)
+        self._bounds = self.state_bounds
+        self._m = high.shape[0]
+        self._k = 0
+        self._t = 0.0
+        self._x: list[float] = []
+        self._history: list | None = [] if render_mode else None
+        self._fig = None
+
+    # ------------------------------------------------------------------ hooks (plant writes)
+    def _configure(self) -> None:
+        """Read ``self.cfg``; build true and nominal parameters."""
+
+    def action_high(self) -> tuple[float, ...]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _sample_params(self, rng: np.random.Generator) -> Any:
+        """The episode's random (or fixed) true parameters: a dataclass of floats/tuples."""
+        return None
+
+    def _deriv_fn(self, ep, xp):  # pragma: no cover - abstract
+        """Return ``f(t, x, u) -> derivative components`` of the true plant for episode ``ep``.
+
+        A closure with the episode's parameters bound as locals: it runs 4 x substeps times
+        per control step, so it should call the plant's pure rhs and little else.
+        """
+        raise NotImplementedError
+
+    def _init_aux(self, x, ep, noise, xp) -> list:
+        """Sensor/filter states after the measurement at t_0 (noise: this step's draws)."""
+        return []
+
+    def _update_aux(self, aux, x, u, ep, noise, xp) -> list:
+        """Sensor/filter states after the measurement at t_(k+1), given the applied u_k."""
+        return aux
+
+    def _observe(self, t, x, aux, u, ref, ep, xp) -> list:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _reward(self, t, x, u, u_prev, ref, ep, xp):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def _disturbance(self, t, x, u, ep, xp) -> list:
+        return []
+
+    def _termination(self, x, ref, xp):
+        """Task termination (e.g. the pole has fallen): a truthy value ends the episode."""
+        return False
+
+    def _extra_info(self) -> dict:
+        return {}
+
+    # ---------------------------------------------------------------------- public helpers
+    @property
+    def nominal(self) -> Any:
+        """The nominal model a controller may use (never the true parameters)."""
+        return getattr(self, "_nominal", None)
+
+    @property
+    def t(self) -> float:
+        return self._t
+
+    # ----------------------------------------------------------------------------- gym API
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if options:
+            raise ConfigError(f"{self.env_id}: reset options are not supported, got {sorted(options)}")
+        rng = self.np_random
+        sc = self.scenario
+        x0 = sc.initial_state.sample(rng)
+        if len(x0) != self._n_state:
+            raise ConfigError(f"{self.env_id}: scenario {sc.name!r} initial state has {len(x0)} entries, expected {self._n_state}")
+        self._ref_obj = sc.reference.sample(rng)
+        self._ep = self._sample_params(rng)
+        self._f = self._deriv_fn(self._ep, SCALAR)
+        self._noise_block = None
+        self._noise_i = 0
+        self._k = 0
+        self._t = 0.0
+        self._x = [float(v) for v in x0]
+        self._u = [0.0] * self._m
+        self._aux = self._init_aux(self._x, self._ep, self._noise(), SCALAR)
+        self._ref = self._ref_obj(0.0, SCALAR)
+        obs = self._make_obs()
+        self._last_obs = obs
+        if self._history is not None:
+            self._history = [(0.0, list(self._x), [r for r in self._ref[0]], list(self._u))]
+        return obs, self._info()
+
+    def step(self, action):
+        if not self._x:
+            raise gym.error.ResetNeeded(f"{self.env_id}: call reset() before step()")
+        u_arr = validate_action(action, self._act_low, self._act_high, self.env_id)
+        u = u_arr.tolist()
+        u = self._actuate(u)
+        t0 = self._t
+        x_new = rk4(self._f, t0, self._x, u, self.dt, self.substeps)
+        self._k += 1
+        t1 = self._k * self.dt
+        reason = None
+        if not all(map(math.isfinite, x_new)):
+            reason = "non_finite"
+        elif self._bounds is not None and any(abs(v) > b for v, b in zip(x_new, self._bounds)):
+            reason = "state_bounds"
+        if reason is not None:
+            # keep the last finite state and observation; the episode ends here
+            self._u_applied = u
+            info = self._info(control=u, t=t1)
+            info["diverged"] = True
+            info["termination"] = reason
+            return self._last_obs.copy(), 0.0, True, False, info
+        u_prev = self._u
+        self._x = x_new
+        self._t = t1
+        self._u = u
+        self._aux = self._update_aux(self._aux, x_new, u, self._ep, self._noise(), SCALAR)
+        self._ref = self._ref_obj(t1, SCALAR)
+        obs = self._make_obs()
+        reward = float(self._reward(t1, x_new, u, u_prev, self._ref, self._ep, SCALAR))
+        terminated = bool(self._termination(x_new, self._ref, SCALAR))
+        if not (np.isfinite(obs).all() and math.isfinite(reward)):
+            info = self._info()
+            info["diverged"] = True
+            info["termination"] = "non_finite"
+            return self._last_obs.copy(), 0.0, True, False, info
+        self._last_obs = obs
+        truncated = self._k >= self.max_steps and not terminated
+        info = self._info()
+        if terminated:
+            info["termination"] = "task"
+        if self._history is not None:
+            self._history.append((t1, list(x_new), list(self._ref[0]), list(u)))
+            if self.render_mode == "human":
+                self.render()
+        return obs, reward, terminated, truncated, info
+
+    # ------------------------------------------------------------------------- internals
+    def _actuate(self, u: list) -> list:
+        """Hook for actuator models (allocation, saturation, events); default: identity."""
+        return u
+
+    def _noise(self):
+        if self.noise_dim == 0:
+            return None
+        if self._noise_block is None or self._noise_i >= NOISE_BLOCK:
+            self._noise_block = self.np_random.normal(size=(NOISE_BLOCK, self.noise_dim)).tolist()
+            self._noise_i = 0
+        n = self._noise_block[self._noise_i]
+        self._noise_i += 1
+        return n
+
+    def _make_obs(self) -> np.ndarray:
+        comps = self._observe(self._t, self._x, self._aux, self._u, self._ref, self._ep, SCALAR)
+        return np.array(comps, dtype=np.float64)
+
+    def _info(self, control=None, t=None) -> dict:
+        u = self._u if control is None else control
+        info = {
+            "t": self._t if t is None else t,
+            "state": np.array(self._x, dtype=np.float64),
+            "reference": np.array(self._ref[0], dtype=np.float64),
+            "control": np.array(u, dtype=np.float64),
+            "disturbance": np.array(self._disturbance(self._t, self._x, u, self._ep, SCALAR), dtype=np.float64),
+            "diverged": False,
+        }
+        info.update(self._extra_info())
+        return info
+
+    # -------------------------------------------------------------------------- rendering
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn(f"{self.env_id}: render() called without render_mode; pass render_mode='rgb_array'")
+            return None
+        import matplotlib
+
+        if self.render_mode == "rgb_array":
+            matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+
+        if self._fig is None:
+            self._fig = plt.figure(figsize=(6.4, 4.0), dpi=80)
+        fig = self._fig
+        fig.clf()
+        self._draw(fig)
+        fig.canvas.draw()
+        if self.render_mode == "human":
+            plt.pause(1e-3)
+            return None
+        buf = np.asarray(fig.canvas.buffer_rgba())
+        return buf[..., :3].copy()
+
+    def _draw(self, fig) -> None:
+        """Default drawing: each tracked position against its reference over time."""
+        hist = self._history or []
+        if not hist:
+            return
+        t = np.array([h[0] for h in hist])
+        x = np.array([h[1] for h in hist])
+        r = np.array([h[2] for h in hist])
+        n = len(self.position_index)
+        for j, i in enumerate(self.position_index):
+            ax = fig.add_subplot(n, 1, j + 1)
+            ax.plot(t, x[:, i], label=self.state_names[i])
+            ax.plot(t, r[:, j], "--", label="reference")
+            ax.legend(loc="upper right", fontsize=7)
+        fig.axes[-1].set_xlabel("t [s]")
+
+    def close(self):
+        if self._fig is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._fig)
+            self._fig = None
+
+
+def _positive(name: str, value: Any, env_id: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ConfigError(f"{env_id}: {name} must be a finite number > 0 (s), got {value!r}")
+    return value

@@ -1,0 +1,172 @@
+"""Inverted pendulum on a cart with the paper's uncertainty and disturbance (seed 004)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from smc_gym.config import Param
+from smc_gym.dynamics import cartpole as cp
+from smc_gym.envs.base import SMCEnv
+
+U_MAX = 50.0  # actuator limit |u| (N), spec section 4 [C]
+US_RANGE = (0.0, 1.5)  # uncertainty_scale="random" draws from here
+DS_RANGE = (0.0, 2.0)  # disturbance_scale="random" draws from here
+
+
+@dataclass(frozen=True)
+class CartPoleEpisode:
+    uncertainty_scale: float  # multiplies Delta_f and Delta_g (-)
+    disturbance_scale: float  # multiplies d(t) = sin t (-)
+
+
+class CartPoleEnv(SMCEnv):
+    """## Description
+
+    The inverted pendulum on a cart of H. D. Long, "Fast Terminal Sliding Mode Control based
+    on Super-twisting Algorithm ..." (seed 004; spec ``cartpole.md``), with the paper's
+    bounded model uncertainty and external disturbance. The task is to make the pole angle
+    track theta_d(t) (the cart is not controlled and runs away, as in the paper).
+
+    ## Dynamics
+
+    ``thetaddot = f0(x) + g0(x) u + Delta_f(x) + Delta_g(x) u + d(t)`` (paper eqs. 1-3; the
+    lost eq. 1 restored as in spec section 2) and the cart equation of spec section 3, in
+    :mod:`smc_gym.dynamics.cartpole`. mc = 1 kg, m = 0.1 kg, l = 0.5 m, g = 9.81 m/s^2.
+    RK4 with ``substeps`` = 10 sub-steps per control period dt = 0.01 s, u held (ZOH);
+    Delta_f, Delta_g and d are evaluated at every RK4 stage.
+
+    ## Action Space
+
+    ``Box(-50, 50, (1,), float64)``: the horizontal force on the cart u (N), positive right.
+    A finite action outside the Box is clipped; wrong shape, non-numeric, NaN or inf raise
+    ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(-inf, inf, (7,), float64)``:
+
+    | idx | observation | unit |
+    | --- | --- | --- |
+    | 0 | theta, pole angle from upright (positive: top leans left) | rad |
+    | 1 | thetadot | rad/s |
+    | 2 | x_c, cart position (positive right) | m |
+    | 3 | x_cdot | m/s |
+    | 4 | theta_d(t) | rad |
+    | 5 | thetadot_d(t) | rad/s |
+    | 6 | thetaddot_d(t) | rad/s^2 |
+
+    ## Disturbances
+
+    d(t) = ``disturbance_scale`` sin t (rad/s^2, paper); Delta_f = 0.5 (sin theta + cos
+    thetadot), Delta_g = 0.2 cos theta, both times ``uncertainty_scale`` [chosen, spec 4].
+    ``"random"`` draws the scale per episode from U[0, 1.5] (uncertainty) / U[0, 2]
+    (disturbance). The true D, Delta_f, Delta_g, d are in ``info`` only.
+
+    ## Rewards
+
+    ``r_k = -dt [ (e/0.1)^2 + 0.01 (u/50)^2 + 0.1 ((u_k - u_(k-1))/50)^2 ]`` with e = theta -
+    theta_d at t_(k+1): quadratic tracking error with small effort and chattering penalties.
+
+    ## Starting State
+
+    From the scenario: theta(0) = 0.2 rad at rest (paper cases), 0 (``*_zero_start``) or
+    U(-0.3, 0.3) rad, U(-0.5, 0.5) rad/s (``*_randomized``, ``*_train``).
+
+    ## Episode End
+
+    Terminated when |theta| >= pi/2 (fallen; g0 = 0 there), when |x_c| exceeds the optional
+    ``track_limit``, or on divergence (``info["diverged"]``). Truncated at the scenario's
+    duration (10 s = 1000 steps).
+
+    ## Arguments
+
+    ``gym.make("smc_gym/CartPole-v0", scenario="cartpole_paper_case1", dt=0.01,
+    substeps=10, duration=None, uncertainty_scale=None, disturbance_scale=None,
+    track_limit=None, render_mode=None)``. None means "the scenario's value".
+
+    ## Version History
+
+    * v0: initial release (spec cartpole.md).
+    """
+
+    env_id = "smc_gym/CartPole-v0"
+    plant = "cartpole"
+    state_names = ("theta [rad]", "thetadot [rad/s]", "x_c [m]", "x_cdot [m/s]")
+    obs_names = state_names + ("theta_d [rad]", "thetadot_d [rad/s]", "thetaddot_d [rad/s^2]")
+    action_names = ("u [N]",)
+    position_index = (0,)
+    default_dt = 0.01
+    default_substeps = 10
+    state_bounds = (10.0, 1e4, 1e7, 1e6)
+    schema = {
+        "uncertainty_scale": Param("float", 1.0, "scale of Delta_f, Delta_g (-)", low=0.0, high=10.0, extra_choices=("random",)),
+        "disturbance_scale": Param("float", 1.0, "scale of d(t) = sin t (-)", low=0.0, high=10.0, extra_choices=("random",)),
+        "track_limit": Param("float", None, "terminate when |x_c| exceeds it (m)", low=0.0, allow_none=True),
+    }
+
+    def _configure(self) -> None:
+        self._true = cp.CartPoleParams()
+        self._nominal = cp.CartPoleParams()
+        self.l_d = 1.1  # disturbance bound known to the controllers (paper)
+
+    def action_high(self):
+        return (U_MAX,)
+
+    def _sample_params(self, rng):
+        us, ds = self.cfg["uncertainty_scale"], self.cfg["disturbance_scale"]
+        if us == "random":
+            us = float(rng.uniform(*US_RANGE))
+        if ds == "random":
+            ds = float(rng.uniform(*DS_RANGE))
+        return CartPoleEpisode(us, ds)
+
+    def _deriv_fn(self, ep, xp):
+        p, us, ds, rhs = self._true, ep.uncertainty_scale, ep.disturbance_scale, cp.rhs_perturbed
+
+        def f(t, x, u):
+            return rhs(t, x, u[0], p, us, ds, xp)
+
+        return f
+
+    def _observe(self, t, x, aux, u, ref, ep, xp):
+        r, rd, rdd = ref
+        return [x[0], x[1], x[2], x[3], r[0], rd[0], rdd[0]]
+
+    def _reward(self, t, x, u, u_prev, ref, ep, xp):
+        e = (x[0] - ref[0][0]) / 0.1
+        un = u[0] / U_MAX
+        du = (u[0] - u_prev[0]) / U_MAX
+        return -self.dt * (e * e + 0.01 * un * un + 0.1 * du * du)
+
+    def _termination(self, x, ref, xp):
+        fallen = xp.abs(x[0]) >= 0.5 * math.pi
+        lim = self.cfg["track_limit"]
+        if lim is not None:
+            fallen = fallen | (xp.abs(x[2]) > lim)
+        return fallen
+
+    def _disturbance(self, t, x, u, ep, xp):
+        """[D, Delta_f, Delta_g * u, d] (rad/s^2) at the info instant, with the applied u."""
+        th, thd, u0 = x[0], x[1], u[0]
+        dfv = ep.uncertainty_scale * cp.delta_f(th, thd, xp)
+        dgu = ep.uncertainty_scale * cp.delta_g(th, xp) * u0
+        d = ep.disturbance_scale * xp.sin(t)
+        return [dfv + dgu + d, dfv, dgu, d]
+
+    def _extra_info(self):
+        return {"uncertainty_scale": self._ep.uncertainty_scale, "disturbance_scale": self._ep.disturbance_scale}
+
+    def _draw(self, fig):
+        ax = fig.add_subplot(1, 1, 1)
+        th, xc = self._x[0], self._x[2]
+        L = 2 * self._true.l
+        ax.plot([xc - 0.3, xc + 0.3, xc + 0.3, xc - 0.3, xc - 0.3], [-0.1, -0.1, 0.1, 0.1, -0.1], "k-")
+        ax.plot([xc, xc - L * math.sin(th)], [0.0, L * math.cos(th)], "b-", lw=4, label="pole")
+        thd = self._ref[0][0]
+        ax.plot([xc, xc - L * math.sin(thd)], [0.0, L * math.cos(thd)], "r--", lw=1, label="reference")
+        ax.set_xlim(xc - 1.5, xc + 1.5)
+        ax.set_ylim(-0.5, 1.5)
+        ax.set_aspect("equal")
+        ax.set_title(f"t = {self._t:.2f} s, theta = {th:+.3f} rad")
+        ax.legend(loc="upper right", fontsize=7)

@@ -1,0 +1,45 @@
+"""Versioned, lazy registration of every env id (nothing is imported until an id is made).
+
+``max_episode_steps=None``: each env truncates at its scenario's duration, which differs
+between scenarios. Residual ids name an ``agents`` path lazily through
+:mod:`smc_gym.wrappers.residual`, so importing smc_gym imports no controller.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+
+# id -> (entry point, vector entry point or None)
+ENVS: dict[str, tuple[str, str | None]] = {
+    "smc_gym/CartPole-v0": ("smc_gym.envs.cartpole:CartPoleEnv", "smc_gym.envs.vector:make_cartpole_vec"),
+    "smc_gym/QTRAttitude-v0": ("smc_gym.envs.qtr:QTRAttitudeEnv", "smc_gym.envs.vector:make_qtr_vec"),
+    "smc_gym/QuanserHover3DOF-v0": ("smc_gym.envs.hover:QuanserHoverEnv", "smc_gym.envs.vector:make_hover_vec"),
+    "smc_gym/USVFormation-v0": ("smc_gym.envs.usv_single:USVFormationGymEnv", None),
+}
+
+# residual id -> (base env id, default base policy, scale per action entry, agent_period)
+RESIDUAL_ENVS: dict[str, tuple[str, str, tuple[float, ...], int]] = {
+    "smc_gym/CartPoleResidual-v0": ("smc_gym/CartPole-v0", "cartpole/ftsmc_sta", (5.0,), 1),
+    "smc_gym/QTRAttitudeResidual-v0": ("smc_gym/QTRAttitude-v0", "qtr/lfntsm_eso", (2.0, 2.0, 2.0), 10),
+    "smc_gym/QuanserHover3DOFResidual-v0": ("smc_gym/QuanserHover3DOF-v0", "hover/mstw", (0.2, 0.2, 0.2), 10),
+    "smc_gym/USVFormationResidual-v0": ("smc_gym/USVFormation-v0", "usv/asofntsmc", (200.0, 200.0, 50.0), 1),
+}
+
+
+def register_all() -> None:
+    for env_id, (entry, vec_entry) in ENVS.items():
+        if env_id in gym.registry:
+            continue
+        kw = {"id": env_id, "entry_point": entry, "max_episode_steps": None}
+        if vec_entry is not None:
+            kw["vector_entry_point"] = vec_entry
+        gym.register(**kw)
+    for env_id, (base_id, base, scale, period) in RESIDUAL_ENVS.items():
+        if env_id in gym.registry:
+            continue
+        gym.register(
+            id=env_id,
+            entry_point="smc_gym.wrappers.residual:make_residual_env",
+            max_episode_steps=None,
+            kwargs={"env_id": base_id, "base": base, "scale": scale, "agent_period": period},
+        )
