@@ -202,9 +202,8 @@ class SMCEnv(gym.Env):
         if not self._x:
             raise gym.error.ResetNeeded(f"{self.env_id}: call reset() before step()")
         u_arr = validate_action(action, self._act_low, self._act_high, self.env_id)
-        u = u_arr.tolist()
-        u = self._actuate(u)
         t0 = self._t
+        u, aux = self._actuate(u_arr.tolist(), t0, self._aux, self._ep, SCALAR)
         x_new = rk4(self._f, t0, self._x, u, self.dt, self.substeps)
         self._k += 1
         t1 = self._k * self.dt
@@ -224,7 +223,7 @@ class SMCEnv(gym.Env):
         self._x = x_new
         self._t = t1
         self._u = u
-        self._aux = self._update_aux(self._aux, x_new, u, self._ep, self._noise(), SCALAR)
+        self._aux = self._update_aux(aux, x_new, u, self._ep, self._noise(), SCALAR)
         self._ref = self._ref_obj(t1, SCALAR)
         obs = self._make_obs()
         reward = float(self._reward(t1, x_new, u, u_prev, self._ref, self._ep, SCALAR))
@@ -246,9 +245,14 @@ class SMCEnv(gym.Env):
         return obs, reward, terminated, truncated, info
 
     # ------------------------------------------------------------------------- internals
-    def _actuate(self, u: list) -> list:
-        """Hook for actuator models (allocation, saturation, events); default: identity."""
-        return u
+    def _actuate(self, u: list, t, aux: list, ep, xp) -> tuple[list, list]:
+        """Actuator model between the clipped action and the plant, decided once per step at t_k.
+
+        Returns ``(u_plant, aux)``: the physical control the plant receives over the step
+        (reported as ``info["control"]``) and the updated sensor/actuator states (e.g. the
+        applied voltages). Default: the clipped action itself.
+        """
+        return u, aux
 
     def _noise(self):
         if self.noise_dim == 0:
