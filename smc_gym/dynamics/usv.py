@@ -1,0 +1,226 @@
+"""Fossen 3-DOF surface vessel (seed 003, spec usv_formation.md sections 2-4).
+
+Frames (NED): x north, y east, yaw psi from north, positive clockwise seen from above; body
+frame x forward (surge u), y starboard (sway v), yaw rate r. psi is never wrapped.
+
+Body-frame simulator (spec section 3, "recommended")::
+
+    etadot = R(psi) nu
+    M nudot = tau + tau_w(t) - C(nu) nu - Dbar nu - Deltad(nu)                  (paper eqs. 1-2)
+
+    M    = [[m11,0,0],[0,m22,m23],[0,m32,m33]],  Dbar = [[d11,0,0],[0,d22,d23],[0,d32,d33]]
+    C    = [[0,0,c13],[0,0,c23],[-c13,-c23,0]],  c13 = -m22 v - (m23+m32) r / 2,  c23 = m11 u
+
+Inertial-frame nominal model used by the controllers (paper eq. 4-5; restored in spec 3)::
+
+    M_eta etaddot + N(eta, etadot) = taubar + rho,   M_eta = R M R^T,   taubar = R tau
+    N = R n(nu),  n(nu) = (C(nu) + Dbar - r M S) nu,   S = [[0,-1,0],[1,0,0],[0,0,0]]
+    M_eta^-1 = R M^-1 R^T,   d/dt M_eta^-1 = r R (S M^-1 - M^-1 S) R^T
+    Ndot = R [ r S n(nu) + J_n(nu) nudot ],   nudot = R^T etaddot - r S nu
+
+Every function is written over components with a backend ``xp`` (floats, or ``(N,)`` arrays:
+one entry per follower and/or per env of a batch); vectors are lists of 3 components.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from smc_gym.backend import SCALAR
+
+DELTAD_MODES = ("vector", "diag-matrix", "off")
+_DMODE = {"off": 0, "vector": 1, "diag-matrix": 2}
+
+
+@dataclass(frozen=True)
+class USVParams:
+    """Nominal vessel parameters of the paper (spec section 3; m23 = m32 = d23 = d32 = 0 [C])."""
+
+    m11: float = 200.0  # surge mass incl. added mass (kg)
+    m22: float = 250.0  # sway mass incl. added mass (kg)
+    m33: float = 80.0  # yaw inertia incl. added inertia (kg m^2)
+    m23: float = 0.0  # sway-yaw coupling (kg m)
+    m32: float = 0.0  # yaw-sway coupling (kg m)
+    d11: float = 70.0  # linear surge damping (kg/s)
+    d22: float = 100.0  # linear sway damping (kg/s)
+    d33: float = 50.0  # linear yaw damping (kg m^2/s)
+    d23: float = 0.0  # sway-yaw damping coupling (kg m/s)
+    d32: float = 0.0  # yaw-sway damping coupling (kg m/s)
+
+    @property
+    def det(self) -> float:
+        """Determinant of the sway-yaw block of M (kg^2 m^2)."""
+        return self.m22 * self.m33 - self.m23 * self.m32
+
+
+def deltad_mode_code(mode: str) -> int:
+    """0 off, 1 vector (default reading), 2 diag-matrix (spec section 4, section 8 item 4)."""
+    return _DMODE[mode]
+
+
+# ------------------------------------------------------------------ disturbances (spec 4)
+def tau_w(t, xp=SCALAR) -> list:
+    """Environmental disturbance in the body frame (N, N, N m), literal reading [A]."""
+    return [
+        100.0 + 50.0 * xp.sin(0.02 * t) * xp.cos(t),
+        200.0 + 50.0 * xp.sin(0.03 * t) * xp.cos(0.8 * t),
+        50.0 * xp.cos(0.01 * t),
+    ]
+
+
+def delta_d(u, v, r, mode: int = 1, xp=SCALAR) -> list:
+    """Uncertain damping force Deltad(nu) (N, N, N m); enters as -Deltad (spec 4) [A].
+
+    mode 1 (vector): [20 - 0.3 u v^2 + 0.4 v^2 r, 0.1 u v, 0.2 u r^2 + 0.3 u r v^3];
+    mode 2 (diag-matrix): diag(those rows) nu; mode 0: zero.
+    """
+    if mode == 0:
+        z = u * 0.0
+        return [z, z, z]
+    v2 = v * v
+    d0 = 20.0 - 0.3 * u * v2 + 0.4 * v2 * r
+    d1 = 0.1 * u * v
+    d2 = 0.2 * u * r * r + 0.3 * u * r * v2 * v
+    if mode == 2:
+        return [d0 * u, d1 * v, d2 * r]
+    return [d0, d1, d2]
+
+
+# ------------------------------------------------------------------------------ plant rhs
+def rhs(t, x, tau, p: USVParams, ds: float = 1.0, dmode: int = 1, xp=SCALAR, tp=None) -> tuple:
+    """d/dt of x = [x, y, psi, u, v, r] (m, m, rad, m/s, m/s, rad/s) under body-frame tau.
+
+    ``ds`` scales tau_w and Deltad (``disturbance_scale``), ``dmode`` is the Deltad reading
+    (:func:`deltad_mode_code`). ``tp`` is the backend for functions of ``t`` alone (defaults
+    to ``xp``; pass SCALAR when all followers share one float time). One fused function
+    because it runs 40 times per control step; a test checks it against the matrix form.
+    """
+    tp = xp if tp is None else tp
+    _, _, psi, u, v, r = x
+    c, s = xp.cos(psi), xp.sin(psi)
+    # tau_w(t) and Deltad(nu), inlined (see tau_w, delta_d)
+    w0 = ds * (100.0 + 50.0 * tp.sin(0.02 * t) * tp.cos(t))
+    w1 = ds * (200.0 + 50.0 * tp.sin(0.03 * t) * tp.cos(0.8 * t))
+    w2 = ds * (50.0 * tp.cos(0.01 * t))
+    f0 = tau[0] + w0 + (p.m22 * v + 0.5 * (p.m23 + p.m32) * r) * r - p.d11 * u
+    f1 = tau[1] + w1 - p.m11 * u * r - p.d22 * v - p.d23 * r
+    f2 = tau[2] + w2 - (p.m22 * v + 0.5 * (p.m23 + p.m32) * r) * u + p.m11 * u * v - p.d32 * v - p.d33 * r
+    if dmode:
+        v2 = v * v
+        e0 = 20.0 - 0.3 * u * v2 + 0.4 * v2 * r
+        e1 = 0.1 * u * v
+        e2 = 0.2 * u * r * r + 0.3 * u * r * v2 * v
+        if dmode == 2:
+            e0, e1, e2 = e0 * u, e1 * v, e2 * r
+        f0 = f0 - ds * e0
+        f1 = f1 - ds * e1
+        f2 = f2 - ds * e2
+    idet = 1.0 / p.det
+    return (
+        c * u - s * v,
+        s * u + c * v,
+        r,
+        f0 / p.m11,
+        (p.m33 * f1 - p.m23 * f2) * idet,
+        (p.m22 * f2 - p.m32 * f1) * idet,
+    )
+
+
+def accel(c, s, nudot, nu) -> list:
+    """etaddot = R nudot + r R S nu (c = cos psi, s = sin psi), spec section 3."""
+    ud, vd, rd = nudot
+    u, v, r = nu
+    return [c * ud - s * vd - r * (s * u + c * v), s * ud + c * vd + r * (c * u - s * v), rd]
+
+
+# ------------------------------------------------------- small vector helpers (components)
+def rot(c, s, w) -> list:
+    """R(psi) w."""
+    return [c * w[0] - s * w[1], s * w[0] + c * w[1], w[2]]
+
+
+def rot_t(c, s, w) -> list:
+    """R(psi)^T w."""
+    return [c * w[0] + s * w[1], -s * w[0] + c * w[1], w[2]]
+
+
+def m_mul(p: USVParams, w) -> list:
+    """M w."""
+    return [p.m11 * w[0], p.m22 * w[1] + p.m23 * w[2], p.m32 * w[1] + p.m33 * w[2]]
+
+
+def minv_mul(p: USVParams, w) -> list:
+    """M^-1 w."""
+    idet = 1.0 / p.det
+    return [w[0] / p.m11, (p.m33 * w[1] - p.m23 * w[2]) * idet, (p.m22 * w[2] - p.m32 * w[1]) * idet]
+
+
+def s_mul(w) -> list:
+    """S w = [-w1, w0, 0]."""
+    return [-w[1], w[0], w[0] * 0.0]
+
+
+def c_mul(p: USVParams, nu, w) -> list:
+    """C(nu) w (Fossen form, spec 3)."""
+    c13 = -p.m22 * nu[1] - 0.5 * (p.m23 + p.m32) * nu[2]
+    c23 = p.m11 * nu[0]
+    return [c13 * w[2], c23 * w[2], -c13 * w[0] - c23 * w[1]]
+
+
+def dbar_mul(p: USVParams, w) -> list:
+    """Dbar w."""
+    return [p.d11 * w[0], p.d22 * w[1] + p.d23 * w[2], p.d32 * w[1] + p.d33 * w[2]]
+
+
+# ------------------------------------------------------- inertial-frame nominal model
+def n_body(p: USVParams, nu) -> list:
+    """n(nu) = (C(nu) + Dbar - r M S) nu, so that N(eta, etadot) = R n(nu) (N, N, N m)."""
+    cn = c_mul(p, nu, nu)
+    dn = dbar_mul(p, nu)
+    ms = m_mul(p, s_mul(nu))
+    r = nu[2]
+    return [cn[0] + dn[0] - r * ms[0], cn[1] + dn[1] - r * ms[1], cn[2] + dn[2] - r * ms[2]]
+
+
+def jn_mul(p: USVParams, nu, w) -> list:
+    """J_n(nu) w, the directional derivative of n: C(nu) w + C(w) nu + Dbar w - r M S w - w_r M S nu."""
+    a = c_mul(p, nu, w)
+    b = c_mul(p, w, nu)
+    d = dbar_mul(p, w)
+    e = m_mul(p, s_mul(w))
+    f = m_mul(p, s_mul(nu))
+    r, wr = nu[2], w[2]
+    return [a[i] + b[i] + d[i] - r * e[i] - wr * f[i] for i in range(3)]
+
+
+def m_eta_mul(p: USVParams, c, s, w) -> list:
+    """M_eta w = R M R^T w."""
+    return rot(c, s, m_mul(p, rot_t(c, s, w)))
+
+
+def m_eta_inv_mul(p: USVParams, c, s, w) -> list:
+    """M_eta^-1 w = R M^-1 R^T w."""
+    return rot(c, s, minv_mul(p, rot_t(c, s, w)))
+
+
+def m_eta_inv_dot_mul(p: USVParams, c, s, r, w) -> list:
+    """(d/dt M_eta^-1) w = r R (S M^-1 - M^-1 S) R^T w."""
+    q = rot_t(c, s, w)
+    a = s_mul(minv_mul(p, q))
+    b = minv_mul(p, s_mul(q))
+    return rot(c, s, [r * (a[0] - b[0]), r * (a[1] - b[1]), r * (a[2] - b[2])])
+
+
+def n_eta(p: USVParams, c, s, nu) -> list:
+    """N(eta, etadot) = C_eta etadot + Dbar_eta etadot = R n(nu)."""
+    return rot(c, s, n_body(p, nu))
+
+
+def n_eta_dot(p: USVParams, c, s, nu, etaddot) -> list:
+    """dN/dt = R [ r S n(nu) + J_n(nu) nudot ] with nudot = R^T etaddot - r S nu."""
+    r = nu[2]
+    q = rot_t(c, s, etaddot)
+    nudot = [q[0] + r * nu[1], q[1] - r * nu[0], q[2]]
+    sn = s_mul(n_body(p, nu))
+    jn = jn_mul(p, nu, nudot)
+    return rot(c, s, [r * sn[0] + jn[0], r * sn[1] + jn[1], r * sn[2] + jn[2]])
