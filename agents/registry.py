@@ -18,13 +18,22 @@ _EXTRA: dict[str, Callable[..., Any]] = {}
 
 
 def _table(plant: str) -> dict[str, Callable[..., Any]]:
+    """Scripted controllers of ``agents.<plant>.POLICIES`` plus the learned policies shipped
+    for that plant (``agents.learned.shipped_policies(plant)``: "residual", "rl")."""
+    table: dict[str, Callable[..., Any]] = {}
     try:
         mod = importlib.import_module(f"agents.{plant}")
+        table.update(getattr(mod, "POLICIES", {}))
     except ModuleNotFoundError as exc:
-        if exc.name and exc.name.startswith(f"agents.{plant}"):
-            return {}
-        raise
-    return getattr(mod, "POLICIES", {})
+        if not (exc.name and exc.name.startswith(f"agents.{plant}")):
+            raise
+    try:
+        learned = importlib.import_module("agents.learned")
+        table.update(learned.shipped_policies(plant))
+    except ModuleNotFoundError as exc:
+        if not (exc.name and exc.name.startswith("agents.learned")):
+            raise
+    return table
 
 
 def register_policy(name: str, factory: Callable[..., Any]) -> None:
