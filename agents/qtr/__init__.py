@@ -1,0 +1,15 @@
+"""QTR attitude baselines of seed 000 (spec qtr_attitude.md section 6), both with the ESO of 6.1."""
+
+from agents.qtr.eso import ESO, ESOGains
+from agents.qtr.fntsm_eso import FNTSMESO, FNTSMESOGains, fntsm_terms
+from agents.qtr.lfntsm_eso import LFNTSMESO, LFNTSMESOGains, lfntsm_terms
+
+POLICIES = {
+    "lfntsm_eso": LFNTSMESO.build,  # scheme 1
+    "fntsm_eso": FNTSMESO.build,  # scheme 2
+}
+
+__all__ = [
+    "ESO", "ESOGains", "FNTSMESO", "FNTSMESOGains", "LFNTSMESO", "LFNTSMESOGains", "POLICIES",
+    "fntsm_terms", "lfntsm_terms",
+]
