@@ -103,3 +103,29 @@ def rollout(
         dt=float(getattr(base, "dt", np.nan)),
         extras={k: np.asarray(v) for k, v in extras.items()},
     )
+
+
+def run_batched(venv: Any, policy: Any, steps: int, seed: int | None = None) -> dict[str, np.ndarray]:
+    """Drive a vector env with a batched policy for ``steps`` steps (NEXT_STEP autoreset).
+
+    Envs that ended at the previous step are reset by the vector env at this step; the
+    policy's internal states of those envs are reset before it acts on their first
+    observation. Returns stacked ``obs`` (steps+1, N, .), ``actions``, ``rewards``,
+    ``terminated``, ``truncated``.
+    """
+    obs, _ = venv.reset(seed=seed)
+    policy.reset()
+    done = np.zeros(venv.num_envs, dtype=bool)
+    rec: dict[str, list] = {"obs": [obs], "actions": [], "rewards": [], "terminated": [], "truncated": []}
+    for _ in range(steps):
+        a = policy.act(obs)
+        obs, r, te, tr, _ = venv.step(a)
+        if done.any():  # these envs were reset by this step: their policy state starts anew
+            policy.reset(np.flatnonzero(done))
+        done = te | tr
+        rec["obs"].append(obs)
+        rec["actions"].append(a)
+        rec["rewards"].append(r)
+        rec["terminated"].append(te)
+        rec["truncated"].append(tr)
+    return {k: np.asarray(v) for k, v in rec.items()}

@@ -1,0 +1,259 @@
+"""Native vector envs: one batch of N envs of a plant, the same hooks and equations as one env.
+
+``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point", **kwargs)`` builds a
+:class:`SMCVectorEnv` around the plant's env class. The plant's hot hooks (``_deriv_fn``,
+``_actuate``, ``_update_aux``, ``_observe``, ``_reward``, ``_termination``) run with the
+``ARRAY`` backend on component arrays of shape (N,), so there is one copy of each plant's
+equations. Everything random happens per env, from env i's own generator, in the same order
+as in the single env (resets run the plant's scalar hooks), so vector env i with seed
+``seed + i`` equals a single env reset with ``seed + i``, step by step.
+
+Autoreset: Gymnasium's ``NEXT_STEP`` mode. When env i ends at step t, the call at step t + 1
+ignores its action, resets it and returns its first observation with reward 0 and
+terminated = truncated = False. A batched policy should then ``reset(indices)`` for those
+envs before acting on that observation (see :func:`smc_gym.rollout.run_batched`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from smc_gym.backend import ARRAY, SCALAR
+from smc_gym.dynamics.integrators import rk4
+from smc_gym.envs.base import NOISE_BLOCK, SMCEnv
+from smc_gym.errors import InvalidActionError
+from smc_gym.scenarios import set_index, stack
+
+
+class SMCVectorEnv(VectorEnv):
+    """N envs of one smc_gym plant stepped together; see the module docstring."""
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, env_cls: type[SMCEnv], num_envs: int, **kwargs: Any) -> None:
+        if int(num_envs) != num_envs or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        kwargs.pop("render_mode", None)
+        self.num_envs = int(num_envs)
+        self.proto: SMCEnv = env_cls(**kwargs)  # configuration and hooks; never stepped
+        p = self.proto
+        self.env_id = p.env_id + f" (vector, N={self.num_envs})"
+        self.dt, self.max_steps, self.substeps = p.dt, p.max_steps, p.substeps
+        self.scenario, self.cfg = p.scenario, p.cfg
+        self.single_observation_space = p.observation_space
+        self.single_action_space = p.action_space
+        self.observation_space = batch_space(p.observation_space, self.num_envs)
+        self.action_space = batch_space(p.action_space, self.num_envs)
+        self._low, self._high = p._act_low, p._act_high
+        self._rngs: list[np.random.Generator] = []
+        self._started = False
+
+    @property
+    def nominal(self) -> Any:
+        return self.proto.nominal
+
+    # ------------------------------------------------------------------------- resets
+    def _reset_one(self, i: int, rng: np.random.Generator) -> None:
+        """Reset env i with the single env's order of draws and its scalar hooks."""
+        p, sc = self.proto, self.scenario
+        x0 = [float(v) for v in sc.initial_state.sample(rng)]
+        ref = sc.reference.sample(rng)
+        ep = p._sample_params(rng)
+        if p.noise_dim:
+            self._noise_buf[i] = rng.normal(size=(NOISE_BLOCK, p.noise_dim))
+            self._noise_idx[i] = 0
+        noise = self._take_noise_one(i)
+        aux = p._init_aux(x0, ep, noise, SCALAR)
+        if not self._started:
+            self._x = np.zeros((len(x0), self.num_envs))
+            self._aux = np.zeros((len(aux), self.num_envs))
+            self._u = np.zeros((p._m, self.num_envs))
+            self._refs = [ref] * self.num_envs
+            self._eps = [ep] * self.num_envs
+        self._x[:, i] = x0
+        self._aux[:, i] = aux
+        self._u[:, i] = 0.0
+        self._k[i] = 0
+        self._refs[i] = ref
+        self._eps[i] = ep
+        self._last_obs_valid[i] = False
+
+    def _restack(self, idx) -> None:
+        if self._ref_b is None:
+            self._ref_b = stack(self._refs)
+            self._ep_b = stack(self._eps) if self._eps[0] is not None else None
+        else:
+            for i in idx:
+                set_index(self._ref_b, i, self._refs[i])
+                if self._ep_b is not None:
+                    set_index(self._ep_b, i, self._eps[i])
+        self._f = self.proto._deriv_fn(self._ep_b, ARRAY)
+
+    def _take_noise_one(self, i: int):
+        if not self.proto.noise_dim:
+            return None
+        if self._noise_idx[i] >= NOISE_BLOCK:
+            self._noise_buf[i] = self._rngs[i].normal(size=(NOISE_BLOCK, self.proto.noise_dim))
+            self._noise_idx[i] = 0
+        n = self._noise_buf[i, self._noise_idx[i]].tolist()
+        self._noise_idx[i] += 1
+        return n
+
+    def _take_noise(self, mask: np.ndarray):
+        """This step's noise for the envs in ``mask`` (others get zeros and draw nothing)."""
+        d = self.proto.noise_dim
+        if not d:
+            return None
+        idx = np.flatnonzero(mask)
+        empty = idx[self._noise_idx[idx] >= NOISE_BLOCK]
+        for i in empty:
+            self._noise_buf[i] = self._rngs[i].normal(size=(NOISE_BLOCK, d))
+            self._noise_idx[i] = 0
+        out = np.zeros((d, self.num_envs))
+        out[:, idx] = self._noise_buf[idx, self._noise_idx[idx]].T
+        self._noise_idx[idx] += 1
+        return list(out)
+
+    def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        N = self.num_envs
+        if seed is None:
+            seeds = [None] * N
+        elif isinstance(seed, (int, np.integer)):
+            seeds = [int(seed) + i for i in range(N)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != N:
+                raise ValueError(f"{self.env_id}: need {N} seeds, got {len(seeds)}")
+        self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        self._k = np.zeros(N, dtype=np.int64)
+        self._t = np.zeros(N)
+        self._done = np.zeros(N, dtype=bool)
+        self._last_obs_valid = np.zeros(N, dtype=bool)
+        d = self.proto.noise_dim
+        self._noise_buf = np.zeros((N, NOISE_BLOCK, max(d, 1)))
+        self._noise_idx = np.zeros(N, dtype=np.int64)
+        self._started = False
+        for i in range(N):
+            self._reset_one(i, self._rngs[i])
+            self._started = True
+        self._ref_b = None
+        self._restack(range(N))
+        self._ref = self._ref_b(self._t, ARRAY)
+        obs = self._obs()
+        self._last_obs = obs.copy()
+        return obs, self._infos(np.zeros((self.proto._m, N)))
+
+    # --------------------------------------------------------------------------- step
+    def step(self, actions):
+        if not self._rngs:
+            raise gym.error.ResetNeeded(f"{self.env_id}: call reset() before step()")
+        p, N = self.proto, self.num_envs
+        a = np.asarray(actions)
+        if a.dtype.kind not in "iuf" or a.shape != (N, p._m):
+            raise InvalidActionError(
+                f"{self.env_id}: actions must be a real array of shape {(N, p._m)}, got {getattr(a, 'shape', None)} {a.dtype}"
+            )
+        a = a.astype(np.float64, copy=False)
+        if not np.isfinite(a).all():
+            bad = np.flatnonzero(~np.isfinite(a).all(axis=1)).tolist()
+            raise InvalidActionError(f"{self.env_id}: actions must be finite; envs {bad} are not")
+        a = np.minimum(np.maximum(a, self._low), self._high)
+
+        resetting = self._done.copy()
+        live = ~resetting
+        if resetting.any():
+            idx = np.flatnonzero(resetting)
+            for i in idx:
+                self._reset_one(int(i), self._rngs[i])
+            self._t[idx] = 0.0
+            self._restack(idx)
+
+        t0 = self._t.copy()
+        u_cmd = list(a.T)
+        u, aux = p._actuate(u_cmd, t0, list(self._aux), self._ep_b, ARRAY)
+        u = [np.asarray(c, dtype=np.float64) * np.ones(N) for c in u]
+        x_new = np.array(rk4(self._f, t0, list(self._x), u, self.dt, self.substeps))
+        bad = ~np.isfinite(x_new).all(axis=0)
+        if p._bounds is not None:
+            with np.errstate(invalid="ignore"):
+                bad |= (np.abs(x_new) > np.asarray(p._bounds)[:, None]).any(axis=0)
+        diverged = bad & live
+        ok = live & ~bad
+        # commit the live, finite envs
+        self._x[:, ok] = x_new[:, ok]
+        aux_arr = np.array([np.asarray(c, dtype=np.float64) * np.ones(N) for c in aux]) if aux else self._aux
+        noise = self._take_noise(ok)
+        new_aux = p._update_aux(list(aux_arr), list(self._x), u, self._ep_b, noise, ARRAY)
+        new_aux = np.array([np.asarray(c, dtype=np.float64) * np.ones(N) for c in new_aux]) if new_aux else self._aux
+        self._aux[:, ok] = new_aux[:, ok]
+        u_prev = self._u.copy()
+        u_arr = np.array(u)
+        self._u[:, ok] = u_arr[:, ok]
+        self._k[ok] += 1
+        self._t[ok] = self._k[ok] * self.dt
+        self._ref = self._ref_b(self._t, ARRAY)
+        obs = self._obs()
+        reward = np.asarray(
+            p._reward(self._t, list(self._x), list(self._u), list(u_prev), self._ref, self._ep_b, ARRAY), dtype=np.float64
+        ) * np.ones(N)
+        term_task = np.asarray(p._termination(list(self._x), self._ref, ARRAY), dtype=bool) * np.ones(N, dtype=bool)
+        nonfinite = ~(np.isfinite(obs).all(axis=1) & np.isfinite(reward))
+        diverged |= ok & nonfinite
+        ok &= ~nonfinite
+        # outputs
+        fresh = ok | resetting
+        obs_out = np.where(fresh[:, None], obs, self._last_obs)
+        self._last_obs = obs_out.copy()
+        reward = np.where(ok, reward, 0.0)
+        terminated = (ok & term_task) | diverged
+        truncated = ok & ~terminated & (self._k >= self.max_steps)
+        reward[resetting] = 0.0
+        terminated[resetting] = False
+        truncated[resetting] = False
+        self._done = terminated | truncated
+        ctrl = u_arr.copy()
+        ctrl[:, resetting] = 0.0
+        infos = self._infos(ctrl)
+        infos["diverged"] = diverged
+        return obs_out, reward, terminated, truncated, infos
+
+    # ------------------------------------------------------------------------ helpers
+    def _obs(self) -> np.ndarray:
+        comps = self.proto._observe(self._t, list(self._x), list(self._aux), list(self._u), self._ref, self._ep_b, ARRAY)
+        N = self.num_envs
+        return np.stack([np.asarray(c, dtype=np.float64) * np.ones(N) for c in comps], axis=1)
+
+    def _infos(self, control: np.ndarray) -> dict:
+        N = self.num_envs
+        dist = self.proto._disturbance(self._t, list(self._x), list(control), self._ep_b, ARRAY)
+        return {
+            "t": self._t.copy(),
+            "state": self._x.T.copy(),
+            "reference": np.stack([np.asarray(r) * np.ones(N) for r in self._ref[0]], axis=1),
+            "control": control.T.copy(),
+            "disturbance": np.stack([np.asarray(d) * np.ones(N) for d in dist], axis=1) if dist else np.zeros((N, 0)),
+            "diverged": np.zeros(N, dtype=bool),
+        }
+
+
+def _factory(module: str, cls: str):
+    def make(num_envs: int = 1, **kwargs: Any) -> SMCVectorEnv:
+        import importlib
+
+        env_cls = getattr(importlib.import_module(module), cls)
+        return SMCVectorEnv(env_cls, num_envs, **kwargs)
+
+    make.__doc__ = f"Vector entry point: SMCVectorEnv({module}.{cls}, num_envs, **kwargs)."
+    return make
+
+
+make_cartpole_vec = _factory("smc_gym.envs.cartpole", "CartPoleEnv")
+make_qtr_vec = _factory("smc_gym.envs.qtr", "QTRAttitudeEnv")
+make_hover_vec = _factory("smc_gym.envs.hover", "QuanserHoverEnv")
