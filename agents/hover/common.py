@@ -1,0 +1,90 @@
+"""What both hover controllers share (spec quanser_hover.md section 6): layout, surface, law.
+
+Both baselines are paper eq. 13,
+
+    s = deltadot + Lambda delta,   delta = Theta_m - Theta_d,   deltadot = Thetadot_m - Thetadot_d
+    psi_nom = -M^-1 C Thetadot - Thetaddot_d + Lambda deltadot                     (eq. 12)
+    Gamma = J Psi(Theta_m) [ -psi_nom - k1 sig(s)^sigma1 - k2 I ],   I = int sig(s)^sigma2
+
+with M, C, Psi at the measured angles and rates and the nominal J (componentwise products).
+-M^-1 C Thetadot is the plant rhs of :mod:`smc_gym.dynamics.hover` at zero torque, so the
+linear solve is the same explicit Cramer formula as the plant's. Per step (spec 6): Gamma_k
+with I_k, then I_(k+1) = I_k + dt sig(s_k)^sigma2 (forward Euler; no reset, no anti-windup).
+sig(s)^0 is sign(s) (sign(0) = 0), never 0^0.
+
+Output: body torques in ``action_mode="torque"``. If the env takes voltages
+(``action_mode="voltage"``), the policy clips Gamma to the torque Box +-(1.123, 1.123,
+0.346) N m and allocates it with the nominal constants (V = B^-1 [4 Kf bias, Gamma], spec
+3.3), exactly what the torque-mode env does before its own voltage clip, so both modes give
+the same applied voltages.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+from agents.base import ComponentPolicy
+from smc_gym.backend import sig
+from smc_gym.dynamics import hover as hv
+from smc_gym.errors import ConfigError, check_keys
+
+# observation layout of smc_gym/QuanserHover3DOF-v0
+THETA, THETADOT, THETA_D, THETADOT_D, THETADDOT_D, VOLTAGE = 0, 3, 6, 9, 12, 15
+TORQUE_HIGH = hv.torque_authority()
+
+
+class HoverSTWPolicy(ComponentPolicy):
+    """Base of the (modified) super-twisting laws; subclasses set ``gains_cls`` and the exponents."""
+
+    gains_cls: type = object
+
+    @classmethod
+    def build(cls, env: Any, **kwargs: Any):
+        allowed = [f.name for f in dataclasses.fields(cls.gains_cls)]
+        check_keys(kwargs, allowed, f"make_policy({cls.name!r})")
+        return cls(env, cls.gains_cls(**kwargs))
+
+    def __init__(self, env: Any, gains: Any) -> None:
+        super().__init__(env, gains)
+        if not isinstance(self.nominal, hv.HoverParams):
+            raise TypeError(f"{self.name} needs an smc_gym hover env, got nominal {self.nominal!r}")
+        shape = tuple(self.action_space.shape)
+        if shape not in ((3,), (4,)):
+            raise ConfigError(f"{self.name}: expected a torque (3,) or voltage (4,) action space, got {shape}")
+        self.voltage_out = shape == (4,)
+        for name in ("k1", "k2", "lam"):
+            v = getattr(gains, name)
+            if len(v) != 3 or any(not (float(a) > 0.0) for a in v):
+                raise ConfigError(f"{self.name}: {name} must be 3 positive numbers (roll, pitch, yaw), got {v!r}")
+
+    def exponents(self) -> tuple[float, float]:  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def initial_state(self):
+        return [0.0, 0.0, 0.0]  # I (roll, pitch, yaw), rad/s^2 per unit gain
+
+    def law(self, o, s, xp):
+        g, p = self.gains, self.nominal
+        s1, s2 = self.exponents()
+        phi, th = o[0], o[1]
+        x = (phi, th, o[2], o[3], o[4], o[5])
+        # -M^-1 C Thetadot at the measured state (explicit Cramer solve inside rhs)
+        _, _, _, n1, n2, n3 = hv.rhs(x, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), p.Jxx, p.Jyy, p.Jzz, 0.0, p.m22_printed, xp)
+        neg_minv_c = (n1, n2, n3)
+        v, s_next = [], []
+        for i in range(3):
+            d = o[THETA + i] - o[THETA_D + i]
+            dd = o[THETADOT + i] - o[THETADOT_D + i]
+            si = dd + g.lam[i] * d
+            psi_nom = neg_minv_c[i] - o[THETADDOT_D + i] + g.lam[i] * dd
+            v.append(-psi_nom - g.k1[i] * sig(si, s1, xp) - g.k2[i] * s[i])
+            s_next.append(s[i] + self.dt * sig(si, s2, xp))
+        sp, cp, st, ct = xp.sin(phi), xp.cos(phi), xp.sin(th), xp.cos(th)
+        # Gamma = J Psi(Theta_m) v
+        u = [p.Jxx * (v[0] - st * v[2]), p.Jyy * (cp * v[1] + sp * ct * v[2]), p.Jzz * (-sp * v[1] + cp * ct * v[2])]
+        if self.voltage_out:
+            h = TORQUE_HIGH
+            u = [xp.clip(u[i], -h[i], h[i]) for i in range(3)]
+            u = hv.allocate(4.0 * p.Kf * p.bias_voltage, u[0], u[1], u[2], p.l, p.Kf, p.Kt, p.yaw_sign)
+        return u, s_next

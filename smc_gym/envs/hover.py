@@ -1,0 +1,408 @@
+"""Quanser 3-DOF Hover attitude with the paper's robustness events (seed 002)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from smc_gym.config import Param
+from smc_gym.disturbances.sensors import quantize
+from smc_gym.dynamics import hover as hv
+from smc_gym.envs.base import SMCEnv
+from smc_gym.errors import ConfigError
+
+DEG = math.pi / 180.0
+TERMINATION_ANGLE = 45.0 * DEG  # |phi| or |theta| above it ends the episode (rad) [chosen, spec 2]
+TORQUE_HIGH = hv.torque_authority()  # (1.123, 1.123, 0.346) N m: each axis at 24 V (manual constants)
+IS_RANGE = (0.85, 1.15)  # inertia_scale="random" draws from here
+DS_RANGE = (0.0, 2.0)  # disturbance_scale="random" draws from here
+N_PULSES = 7
+PULSE_WIDTH = 1.0  # s
+# fixed push train of spec 4.4: (t0 [s], (roll, pitch, yaw) signs)
+FIXED_PUSHES = (
+    (31.0, (1, 0, 0)), (33.0, (0, 1, 0)), (35.0, (0, 0, 1)), (37.0, (-1, 0, 0)),
+    (39.0, (0, -1, 0)), (41.0, (0, 0, -1)), (43.0, (1, 1, 1)),
+)
+E_SCALE = 5.0 * DEG  # tracking-error scale of the reward (rad)
+
+
+class PlantInput(list):
+    """The body torque [tau_phi, tau_theta, tau_psi] (N m) the applied voltages produce.
+
+    A list (so it is exactly what ``info["control"]`` reports, 3 values) that also carries
+    the step's event decision ``mass_on`` (0/1, decided from t_k in ``_actuate``) into the
+    derivative closure: RK4 evaluates the closure at stage times, which cannot tell
+    t_k + dt of step k from t_(k+1) of step k+1.
+    """
+
+    __slots__ = ("mass_on",)
+
+
+@dataclass(frozen=True)
+class HoverEpisode:
+    """Per-episode true parameters and external torques (floats / float tuples, stackable)."""
+
+    inertia_scale: float  # true J = scale x nominal J (-)
+    disturbance_scale: float  # scales pushes and gext_bias (-)
+    Jxx: float  # true inertias before any added mass (kg m^2)
+    Jyy: float
+    Jzz: float
+    gext: tuple[float, float, float]  # constant Gamma_ext (N m), already scaled
+    push_t0: tuple[float, ...]  # pulse start times (s)
+    push_c: tuple[float, ...]  # cos(pi t0 / width)
+    push_s: tuple[float, ...]  # sin(pi t0 / width)
+    push_roll: tuple[float, ...]  # signed amplitudes (N m), already scaled
+    push_pitch: tuple[float, ...]
+    push_yaw: tuple[float, ...]
+
+
+class QuanserHoverEnv(SMCEnv):
+    """## Description
+
+    Attitude of the Quanser 3 DOF Hover (a quadrotor frame on a 3-DOF pivot) as in M.
+    Kahouadji et al., "Real-Time Attitude Control of 3 DOF Quadrotor UAV using Modified Super
+    Twisting Algorithm", J. Franklin Inst. 2020 (seed 002; spec ``quanser_hover.md``): make
+    roll, pitch and yaw track Theta_d(t) through four motor voltages, with the paper's
+    robustness experiments (motor failure, added mass, manual pushes) as scenarios.
+
+    ## Dynamics
+
+    Euler-Lagrange model ``Thetaddot = M^-1 [Psi^T Gamma_b - C Thetadot + Gamma_ext]``
+    (paper eqs. 1, 3, 4) with ``M = Psi^T J Psi`` (``mass_matrix="exact"``; ``"printed"``
+    uses the printed M22, spec 3.2) and ``C = Psi^T J Psidot - Psi^T sk(J Psi Thetadot) Psi``,
+    in :mod:`smc_gym.dynamics.hover`. Motors (paper eq. 2 reconstructed, spec 3.3):
+    ``tau_phi = l Kf (V4 - V2)``, ``tau_theta = l Kf (V3 - V1)``, ``tau_psi = yaw_sign Kt (V1
+    - V2 + V3 - V4)``, V = [back, right, front, left]. Jxx = Jyy = 0.0552, Jzz = 0.1104 kg m^2,
+    l = 0.1969 m, Kf = 0.1188 N/V, Kt = 0.0036 N m/V (Quanser manual; paper Table 1's values
+    with ``actuator_constants="paper_table1"``). RK4, one step per control period dt = 1 ms,
+    voltages held (ZOH); pushes are evaluated at every RK4 stage, events once per step.
+
+    ## Action Space
+
+    ``action_mode="torque"`` (default): ``Box(-(1.123, 1.123, 0.346), (1.123, 1.123, 0.346),
+    (3,), float64)``, the body torque command [tau_phi, tau_theta, tau_psi] (N m) (each
+    axis' authority at 24 V with the others idle). The command is clipped to the Box,
+    allocated to voltages (V = B^-1 [4 Kf bias_voltage, tau]), each voltage clipped to
+    +-``voltage_limit``, the failed motor forced to 0 V after ``motor_off_time``, then the
+    optional first-order lag ``motor_tau``. ``action_mode="voltage"``: ``Box(-24, 24, (4,))``,
+    the motor voltages [V1 back, V2 right, V3 front, V4 left] (V) (Box +-1e6 V when
+    ``voltage_limit="none"``). In both modes ``info["control"]`` is the body torque (N m, 3
+    values) that the *applied* voltages produce, and ``info["voltage"]`` the applied
+    voltages (V, 4 values). Wrong shape, non-numeric, NaN or inf actions raise ``ValueError``.
+
+    ## Observation Space
+
+    ``Box(-inf, inf, (19,), float64)``:
+
+    | idx | observation | unit |
+    | --- | --- | --- |
+    | 0-2 | Theta_m: encoder roll, pitch, yaw (quantized, 8192 counts/rev) | rad |
+    | 3-5 | Thetadot_m: filtered backward difference of Theta_m (wc = 50 rad/s) | rad/s |
+    | 6-8 | Theta_d(t) | rad |
+    | 9-11 | Thetadot_d(t) | rad/s |
+    | 12-14 | Thetaddot_d(t) | rad/s^2 |
+    | 15-18 | last applied voltages V1 (back), V2 (right), V3 (front), V4 (left) | V |
+
+    Measurement (spec 4.5): ``Theta_m = q round(Theta / q)``, q = 2 pi / ``encoder_counts``;
+    ``Thetadot_m,k = a Thetadot_m,k-1 + (1 - a)(Theta_m,k - Theta_m,k-1) / dt``, a =
+    exp(-wc dt), Thetadot_m,0 = 0. The true state is ``info["state"]``.
+
+    ## Disturbances
+
+    Scenario events (spec 4), each decided once per step from t_k (on from step
+    round(t_event / dt)): motor ``failed_motor`` gives 0 V for t_k >= ``motor_off_time``
+    (allocation not informed); a point mass ``added_mass`` (115 g) at the front motor tip
+    for t_k >= ``mass_time`` adds m_a diag(0, l^2, l^2) to J and the body gravity torque
+    m_a g l [0, -c(phi)c(theta), s(phi)c(theta)]; ``pushes``: half-sine generalized torques
+    ``A sin(pi (t - t0))`` on [t0, t0 + 1) s, A = ``push_amplitude`` = (0.10, 0.10, 0.03) N m,
+    the fixed train of spec 4.4 (t0 = 31, 33, ..., 43 s) or, ``push_mode="random"``, 7 pulses
+    drawn at reset (start ~ U[``push_window``], axis in {roll, pitch, yaw, all}, random sign,
+    amplitude factor U[0.5, 1.5]). ``gext_bias``: constant Gamma_ext (N m). Pushes and bias
+    are scaled by ``disturbance_scale``; true J = ``inertia_scale`` x nominal J (``"random"``
+    draws U[0.85, 1.15] / U[0, 2] per episode). ``info["disturbance"]`` (6 values, at
+    ``info["t"]``): Gamma_ext (roll, pitch, yaw; N m, Euler coordinates) and the body
+    gravity torque of the added mass (x, y, z; N m, zero before ``mass_time``).
+
+    ## Rewards
+
+    ``r_k = -dt [ sum_i (e_i / 5 deg)^2 + 0.01 sum_i (tau_i / tau_max,i)^2 + 0.1 sum_i
+    ((tau_i,k - tau_i,k-1) / tau_max,i)^2 ]`` with e = Theta - Theta_d (true angles at
+    t_(k+1)) and tau the applied body torque: tracking error with small effort and
+    chattering penalties.
+
+    ## Starting State
+
+    From the scenario: (12, 10, -22) deg or (8, 15, -21) deg at rest (stabilization), zero
+    (tracking and robustness), U(+-5, +-5, +-10) deg (``hover_train``). Theta_m,0 is its
+    quantization, Thetadot_m,0 = 0, the applied voltages 0.
+
+    ## Episode End
+
+    Terminated when |phi| or |theta| > 45 deg (mechanical stops; ``info["termination"] =
+    "task"``) or on divergence. Truncated at the scenario's duration: 20 s
+    (``hover_stab_*``, ``hover_train``), 50 s (``hover_track``), 30 s (``hover_motor_off``),
+    60 s (``hover_mass_manual``), at 1 kHz.
+
+    ## Arguments
+
+    ``gym.make("smc_gym/QuanserHover3DOF-v0", scenario="hover_track", dt=0.001,
+    duration=None, action_mode="torque", variant="reconstructed", mass_matrix=None,
+    actuator_constants=None, voltage_limit=None, yaw_sign=1, bias_voltage=0.0,
+    encoder_counts=8192, rate_filter_wc=50.0, motor_tau=None, failed_motor=1,
+    motor_off_time=None, mass_time=None, added_mass=0.115, pushes=None, push_mode=None,
+    push_amplitude=(0.1, 0.1, 0.03), push_window=None, inertia_scale=None,
+    disturbance_scale=None, gext_bias=(0, 0, 0), render_mode=None)``.
+    None means "the scenario's value" (or the ``variant``'s, for ``mass_matrix``,
+    ``actuator_constants``, ``voltage_limit``). ``variant="paper_literal"`` = printed M22 +
+    Table 1 constants + no voltage limit. Where the spec writes ``None`` for "off" (no
+    voltage limit, ideal angles, true rates) pass the string ``"none"``: here None always
+    means "not given".
+
+    ## Version History
+
+    * v0: initial release (spec quanser_hover.md).
+    """
+
+    env_id = "smc_gym/QuanserHover3DOF-v0"
+    plant = "hover"
+    state_names = ("phi [rad]", "theta [rad]", "psi [rad]", "phidot [rad/s]", "thetadot [rad/s]", "psidot [rad/s]")
+    obs_names = (
+        "phi_m [rad]", "theta_m [rad]", "psi_m [rad]",
+        "phidot_m [rad/s]", "thetadot_m [rad/s]", "psidot_m [rad/s]",
+        "phi_d [rad]", "theta_d [rad]", "psi_d [rad]",
+        "phidot_d [rad/s]", "thetadot_d [rad/s]", "psidot_d [rad/s]",
+        "phiddot_d [rad/s^2]", "thetaddot_d [rad/s^2]", "psiddot_d [rad/s^2]",
+        "V1 [V]", "V2 [V]", "V3 [V]", "V4 [V]",
+    )
+    action_names = ("tau_phi [N m]", "tau_theta [N m]", "tau_psi [N m]")
+    position_index = (0, 1, 2)
+    default_dt = 0.001
+    default_substeps = 1
+    state_bounds = (2 * math.pi, 2 * math.pi, 1e3, 1e3, 1e3, 1e3)
+    schema = {
+        "action_mode": Param("choice", "torque", "torque: body torques (N m); voltage: motor voltages (V)", choices=("torque", "voltage")),
+        "variant": Param("choice", "reconstructed", "defaults of mass_matrix, actuator_constants, voltage_limit", choices=("reconstructed", "paper_literal")),
+        "mass_matrix": Param("choice", None, "exact (Psi^T J Psi) or printed M22; None = variant's", choices=("exact", "printed"), allow_none=True),
+        "actuator_constants": Param("choice", None, "Kf, Kt source; None = variant's", choices=("quanser_manual", "paper_table1"), allow_none=True),
+        "voltage_limit": Param("float", None, "motor voltage clip (V); 'none' = no clip; None = variant's", low=1e-9, allow_none=True, extra_choices=("none",)),
+        "yaw_sign": Param("choice", 1, "+1: front/back pair gives +tau_psi", choices=(1, -1)),
+        "bias_voltage": Param("float", 0.0, "allocation bias: T_cmd = 4 Kf bias (V)", low=-1e3, high=1e3),
+        "encoder_counts": Param("int", 8192, "encoder counts per revolution; 'none' = ideal angles", low=1, extra_choices=("none",)),
+        "rate_filter_wc": Param("float", 50.0, "rate-estimate filter corner (rad/s); 'none' = true rates", low=1e-9, extra_choices=("none",)),
+        "motor_tau": Param("float", None, "first-order motor lag (s); None = no lag", low=1e-9, allow_none=True),
+        "failed_motor": Param("choice", 1, "motor disabled at motor_off_time (1 back, 2 right, 3 front, 4 left)", choices=(1, 2, 3, 4)),
+        "motor_off_time": Param("float", None, "failed_motor gives 0 V for t_k >= this (s); None = never", low=0.0, allow_none=True),
+        "added_mass": Param("float", 0.115, "point mass at the front motor tip (kg)", low=0.0, high=10.0),
+        "mass_time": Param("float", None, "the added mass is attached for t_k >= this (s); None = never", low=0.0, allow_none=True),
+        "pushes": Param("bool", False, "half-sine manual pushes (spec 4.4)"),
+        "push_mode": Param("choice", "fixed", "fixed train of spec 4.4 or random per episode", choices=("fixed", "random")),
+        "push_amplitude": Param("vector", (0.10, 0.10, 0.03), "pulse amplitudes roll, pitch, yaw (N m)", low=0.0, length=3),
+        "push_window": Param("vector", (30.0, 44.0), "random pulse start times ~ U[a, b] (s)", low=0.0, length=2),
+        "inertia_scale": Param("float", 1.0, "true J = scale x nominal J (-)", low=0.01, high=100.0, extra_choices=("random",)),
+        "disturbance_scale": Param("float", 1.0, "scale of pushes and gext_bias (-)", low=0.0, high=100.0, extra_choices=("random",)),
+        "gext_bias": Param("vector", (0.0, 0.0, 0.0), "constant Gamma_ext (N m)", low=-100.0, high=100.0, length=3),
+    }
+
+    # ---------------------------------------------------------------------- configuration
+    def _configure(self) -> None:
+        c = self.cfg
+        literal = c["variant"] == "paper_literal"
+        mm = c["mass_matrix"] or ("printed" if literal else "exact")
+        ac = c["actuator_constants"] or ("paper_table1" if literal else "quanser_manual")
+        vl = c["voltage_limit"]
+        if vl is None:
+            vl = "none" if literal else hv.V_RATING
+        self.mass_matrix_mode, self.actuator_constants, self.voltage_limit = mm, ac, (None if vl == "none" else float(vl))
+        kf, kt = (hv.KF_MANUAL, hv.KT_MANUAL) if ac == "quanser_manual" else (hv.KF_TABLE1, hv.KT_TABLE1)
+        self._nominal = hv.HoverParams(
+            Kf=kf, Kt=kt, yaw_sign=float(c["yaw_sign"]), m22_printed=1.0 if mm == "printed" else 0.0,
+            bias_voltage=c["bias_voltage"],
+        )
+        self._true = self._nominal  # the actuators are known; J is scaled per episode
+        p = self._nominal
+        self._T_cmd = 4.0 * p.Kf * p.bias_voltage
+        self._q = None if c["encoder_counts"] == "none" else 2.0 * math.pi / c["encoder_counts"]
+        self._a_rate = None if c["rate_filter_wc"] == "none" else math.exp(-c["rate_filter_wc"] * self.dt)
+        self._lag = None if c["motor_tau"] is None else 1.0 - math.exp(-self.dt / c["motor_tau"])
+        self._failed = int(c["failed_motor"]) - 1
+        ma, l = c["added_mass"], p.l
+        self._dJ = ma * l * l  # inertia of the added mass about y and z (kg m^2)
+        self._magl = ma * p.g * l  # its gravity torque scale (N m)
+        self._half = 0.5 * self.dt  # events switch on at the first t_k >= t_event - dt/2
+        if self.cfg["push_window"][0] > self.cfg["push_window"][1]:
+            raise ConfigError(f"{self.env_id}: push_window must be (a, b) with a <= b, got {self.cfg['push_window']}")
+
+    def action_high(self):
+        if self.cfg["action_mode"] == "torque":
+            return TORQUE_HIGH
+        v = 1e6 if self.voltage_limit is None else self.voltage_limit
+        return (v, v, v, v)
+
+    def _sample_params(self, rng):
+        c = self.cfg
+        isc, dsc = c["inertia_scale"], c["disturbance_scale"]
+        if isc == "random":
+            isc = float(rng.uniform(*IS_RANGE))
+        if dsc == "random":
+            dsc = float(rng.uniform(*DS_RANGE))
+        amp = c["push_amplitude"]
+        t0s, signs = [], []
+        if c["pushes"] and c["push_mode"] == "fixed":
+            t0s = [t0 for t0, _ in FIXED_PUSHES]
+            signs = [[float(v) for v in sg] for _, sg in FIXED_PUSHES]
+        elif c["pushes"]:
+            a, b = c["push_window"]
+            t0s = rng.uniform(a, b, N_PULSES).tolist()
+            axis = rng.integers(0, 4, N_PULSES).tolist()
+            sgn = rng.choice([-1.0, 1.0], N_PULSES).tolist()
+            fac = rng.uniform(0.5, 1.5, N_PULSES).tolist()
+            for ax, sg, fa in zip(axis, sgn, fac):
+                signs.append([sg * fa * (ax == i or ax == 3) for i in range(3)])
+        else:
+            t0s = [0.0] * N_PULSES
+            signs = [[0.0, 0.0, 0.0]] * N_PULSES
+        w = math.pi / PULSE_WIDTH
+        p = self._nominal
+        return HoverEpisode(
+            inertia_scale=isc,
+            disturbance_scale=dsc,
+            Jxx=isc * p.Jxx,
+            Jyy=isc * p.Jyy,
+            Jzz=isc * p.Jzz,
+            gext=tuple(dsc * g for g in c["gext_bias"]),
+            push_t0=tuple(t0s),
+            push_c=tuple(math.cos(w * t0) for t0 in t0s),
+            push_s=tuple(math.sin(w * t0) for t0 in t0s),
+            push_roll=tuple(dsc * amp[0] * s[0] for s in signs),
+            push_pitch=tuple(dsc * amp[1] * s[1] for s in signs),
+            push_yaw=tuple(dsc * amp[2] * s[2] for s in signs),
+        )
+
+    # ---------------------------------------------------------------------------- plant
+    def _gext(self, t, ep, xp) -> list:
+        """Gamma_ext(t) (N m): the pushes plus the constant bias (both already scaled)."""
+        g0, g1, g2 = ep.gext
+        if not self.cfg["pushes"]:
+            z = t * 0.0
+            return [g0 + z, g1 + z, g2 + z]
+        p = hv.pulse_torque(t, ep.push_t0, ep.push_c, ep.push_s, ep.push_roll, ep.push_pitch, ep.push_yaw, PULSE_WIDTH, xp)
+        return [p[0] + g0, p[1] + g1, p[2] + g2]
+
+    def _deriv_fn(self, ep, xp):
+        rhs = hv.rhs
+        Jx, Jy, Jz = ep.Jxx, ep.Jyy, ep.Jzz
+        dJ, magl, m22p = self._dJ, self._magl, self._nominal.m22_printed
+        has_mass = self.cfg["mass_time"] is not None
+        if self.cfg["pushes"]:
+            pulse = hv.pulse_torque
+            t0, c0, s0, ar, ap, ay = ep.push_t0, ep.push_c, ep.push_s, ep.push_roll, ep.push_pitch, ep.push_yaw
+            b0, b1, b2 = ep.gext
+
+            def f(t, x, u):
+                on = u.mass_on
+                p = pulse(t, t0, c0, s0, ar, ap, ay, PULSE_WIDTH, xp)
+                g = (p[0] + b0, p[1] + b1, p[2] + b2)
+                return rhs(x, u, g, Jx, Jy + on * dJ, Jz + on * dJ, on * magl, m22p, xp)
+
+            return f
+        g = ep.gext
+        if has_mass:
+
+            def f(t, x, u):
+                on = u.mass_on
+                return rhs(x, u, g, Jx, Jy + on * dJ, Jz + on * dJ, on * magl, m22p, xp)
+
+            return f
+
+        def f(t, x, u):
+            return rhs(x, u, g, Jx, Jy, Jz, 0.0, m22p, xp)
+
+        return f
+
+    def _actuate(self, u, t, aux, ep, xp):
+        """Allocation, voltage clip, motor event and lag, decided once at t_k (spec 3.3, 4.2, 4.6).
+
+        aux = [Theta_m (3), Thetadot_m (3), applied V (4)]; returns the body torque of the
+        applied voltages (a :class:`PlantInput`, with the added-mass decision) and aux with
+        the new applied voltages.
+        """
+        p = self._nominal
+        if self.cfg["action_mode"] == "torque":
+            V = hv.allocate(self._T_cmd, u[0], u[1], u[2], p.l, p.Kf, p.Kt, p.yaw_sign)
+        else:
+            V = list(u)
+        vl = self.voltage_limit
+        if vl is not None:
+            clip = xp.clip
+            V = [clip(v, -vl, vl) for v in V]
+        toff = self.cfg["motor_off_time"]
+        if toff is not None:
+            i = self._failed
+            V[i] = V[i] * (1.0 - (t >= toff - self._half) * 1.0)
+        if self._lag is not None:
+            k = self._lag
+            V = [va + k * (vc - va) for va, vc in zip(aux[6:10], V)]
+        _, tp, tt, ty = hv.body_torques(V[0], V[1], V[2], V[3], p.l, p.Kf, p.Kt, p.yaw_sign)
+        out = PlantInput((tp, tt, ty))
+        out.mass_on = self._mass_on(t)
+        return out, aux[:6] + V
+
+    def _mass_on(self, t):
+        tm = self.cfg["mass_time"]
+        return 0.0 * t if tm is None else (t >= tm - self._half) * 1.0
+
+    # -------------------------------------------------------------------------- sensors
+    def _init_aux(self, x, ep, noise, xp):
+        q = self._q
+        th = [x[0], x[1], x[2]] if q is None else [quantize(x[i], q, xp) for i in range(3)]
+        rates = [x[3], x[4], x[5]] if self._a_rate is None else [0.0 * x[i] for i in range(3)]
+        return th + rates + [0.0 * x[0]] * 4
+
+    def _update_aux(self, aux, x, u, ep, noise, xp):
+        q = self._q
+        th = [x[0], x[1], x[2]] if q is None else [quantize(x[i], q, xp) for i in range(3)]
+        a = self._a_rate
+        if a is None:
+            rates = [x[3], x[4], x[5]]
+        else:
+            k = (1.0 - a) / self.dt
+            rates = [a * aux[3 + i] + k * (th[i] - aux[i]) for i in range(3)]
+        return th + rates + aux[6:10]
+
+    def _observe(self, t, x, aux, u, ref, ep, xp):
+        r, rd, rdd = ref
+        return aux[0:6] + list(r) + list(rd) + list(rdd) + aux[6:10]
+
+    # ----------------------------------------------------------------------------- task
+    def _reward(self, t, x, u, u_prev, ref, ep, xp):
+        r = ref[0]
+        h = TORQUE_HIGH
+        cost = 0.0
+        for i in range(3):
+            e = (x[i] - r[i]) / E_SCALE
+            un = u[i] / h[i]
+            du = (u[i] - u_prev[i]) / h[i]
+            cost = cost + e * e + 0.01 * un * un + 0.1 * du * du
+        return -self.dt * cost
+
+    def _termination(self, x, ref, xp):
+        return (xp.abs(x[0]) > TERMINATION_ANGLE) | (xp.abs(x[1]) > TERMINATION_ANGLE)
+
+    def _disturbance(self, t, x, u, ep, xp):
+        """[Gamma_ext (3, N m, Euler coordinates), gravity torque of the added mass (3, N m, body)]."""
+        g = self._gext(t, ep, xp)
+        gt = hv.gravity_torque(x[0], x[1], self._mass_on(t) * self._magl, xp)
+        return g + gt
+
+    def _extra_info(self):
+        t = self._t
+        toff = self.cfg["motor_off_time"]
+        return {
+            "voltage": np.array(self._aux[6:10], dtype=np.float64),
+            "mass_attached": bool(self._mass_on(t)),
+            "motor_failed": bool(toff is not None and t >= toff - self._half),
+            "inertia_scale": self._ep.inertia_scale,
+            "disturbance_scale": self._ep.disturbance_scale,
+        }
