@@ -1,0 +1,556 @@
+"""USV leader-follower formation: a PettingZoo parallel env (seed 003, spec usv_formation.md).
+
+Import it PettingZoo-style: ``from smc_gym.envs import usv_formation_v0`` and call
+``usv_formation_v0.parallel_env(...)``; the class below is the parallel env itself.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from pettingzoo import ParallelEnv
+
+from smc_gym.backend import SCALAR
+from smc_gym.config import Param, resolve_settings
+from smc_gym.dynamics import usv as dyn
+from smc_gym.dynamics.integrators import rk4
+from smc_gym.envs.base import validate_action
+from smc_gym.errors import ConfigError, InvalidActionError
+from smc_gym.scenarios import Scenario, resolve_scenario
+
+TAU_MAX = (2500.0, 2500.0, 1000.0)  # actuator limits |tau_u|, |tau_v| (N), |tau_r| (N m), spec 4 [C]
+DS_RANGE = (0.0, 2.0)  # disturbance_scale="random" draws from here
+Z_SCALE = (1.0, 1.0, 0.2)  # reward normalisation of z_i (m, m, rad) [C]
+EFFORT_WEIGHT = 0.01  # reward weight of sum_c (tau_c / tau_max_c)^2 [C]
+STATE_BOUNDS = (1e5, 1e5, 1e6, 1e3, 1e3, 1e3)  # |x_i| above this -> diverged
+
+# observation layout (per agent), see the env card
+OWN = 9  # eta_i (3), etadot_i (3), a_i (3)
+SLOT = 12  # present, is_leader, w_ij, eta_j + E_ij (3), etadot_j (3), a_j (3)
+
+
+@dataclass(frozen=True)
+class USVEpisode:
+    """The episode's true parameters."""
+
+    disturbance_scale: float  # multiplies tau_w and Deltad (-)
+    deltad_mode: int  # 0 off, 1 vector, 2 diag-matrix
+
+
+@dataclass(frozen=True)
+class USVNominal:
+    """What a follower's controller may know besides its observation (spec section 6).
+
+    ``params``: the nominal vessel model (identical for every follower). ``neighbours[i]``:
+    the in-neighbour nodes of follower i in slot order (0 = leader L, j = follower j), with
+    the normalised weights ``weights[i]`` (w_ij = a_ij / d_i). ``offsets[i]``: E_(i+1)L.
+    """
+
+    params: dyn.USVParams
+    agents: tuple[str, ...]
+    adjacency: tuple[tuple[float, ...], ...]
+    offsets: tuple[tuple[float, ...], ...]
+    neighbours: tuple[tuple[int, ...], ...]
+    weights: tuple[tuple[float, ...], ...]
+    max_in_degree: int
+    obs_size: int
+    tau_max: tuple[float, float, float] = TAU_MAX
+
+    @property
+    def n_followers(self) -> int:
+        return len(self.agents)
+
+    def index(self, agent: str) -> int:
+        if agent not in self.agents:
+            raise KeyError(f"unknown agent {agent!r}; agents: {list(self.agents)}")
+        return self.agents.index(agent)
+
+    # observation indices of one agent (0-based inside its own observation)
+    @staticmethod
+    def slot_base(k: int) -> int:
+        return OWN + SLOT * k
+
+    @property
+    def jerk_index(self) -> int:
+        return OWN + SLOT * self.max_in_degree
+
+    @property
+    def time_index(self) -> int:
+        return OWN + SLOT * self.max_in_degree + 3
+
+
+def _obs_size(d_max: int) -> int:
+    return OWN + SLOT * d_max + 4
+
+
+class USVFormationParallelEnv(ParallelEnv):
+    """## Description
+
+    Leader-follower formation of fully actuated unmanned surface vehicles, after D. Wang, M.
+    Kong, G. Zhang, X. Liang, "Adaptive Second-Order Fast Terminal Sliding-Mode Formation
+    Control for Unmanned Surface Vehicles", J. Mar. Sci. Eng. 10 (2022) 1782 (seed 003; spec
+    ``usv_formation.md``). The leader L is a virtual reference on a circle; the followers
+    ``usv_1 ... usv_N`` are simulated vessels and the agents. Each follower must hold its
+    slot ``eta_L + E_iL`` using only what its in-neighbours on the communication graph send
+    it: the generalised error ``z_i = eta_i - sum_j w_ij (eta_j + E_ij)`` (spec section 2,
+    w_ij = a_ij / d_i) must go to zero. Graph, offsets and N are scenario data
+    (:mod:`smc_gym.scenarios.usv`).
+
+    | Import             | `from smc_gym.envs import usv_formation_v0`                 |
+    |--------------------|-------------------------------------------------------------|
+    | Actions            | Continuous                                                  |
+    | Parallel API       | Yes (parallel-native; `env()` is the AEC view)              |
+    | Manual Control     | No                                                          |
+    | Agents             | `agents = ['usv_1', ..., 'usv_N']` (paper: N = 2)           |
+    | Action Shape       | (3,)                                                        |
+    | Action Values      | [-2500, 2500] N, [-2500, 2500] N, [-1000, 1000] N m         |
+    | Observation Shape  | (13 + 12 D,), D = maximum in-degree (paper: (37,))         |
+    | Observation Values | (-inf, inf)                                                 |
+    | State Shape        | (9 N + 10,)                                                 |
+
+    ## Dynamics
+
+    Fossen 3-DOF model per follower (paper eqs. 1-2, restored in spec section 3):
+    ``etadot = R(psi) nu``, ``M nudot + C(nu) nu + Dbar nu + Deltad(nu) = tau + tau_w(t)``,
+    m11 = 200 kg, m22 = 250 kg, m33 = 80 kg m^2, d11 = 70 kg/s, d22 = 100 kg/s,
+    d33 = 50 kg m^2/s (:mod:`smc_gym.dynamics.usv`). Control period dt = 0.01 s; RK4 with
+    ``substeps`` = 10 sub-steps of 1 ms, tau held (ZOH); tau_w and Deltad evaluated at every
+    RK4 stage. All followers are integrated over the same step. psi is never wrapped.
+    The leader eta_L = [3 sin t, 3 cos t, -t] is evaluated in closed form.
+
+    ## Action Space
+
+    Per agent ``Box([-2500, -2500, -1000], [2500, 2500, 1000], (3,), float64)``: the
+    body-frame force/moment tau_i = [tau_u (N), tau_v (N), tau_r (N m)]. Finite actions
+    outside the Box are clipped (that is the actuator limit); a wrong shape/type, NaN/inf,
+    an action for an unknown agent or a missing live agent raise ``InvalidActionError`` (a
+    ``ValueError``).
+
+    ## Observation Space
+
+    Per agent ``Box(-inf, inf, (13 + 12 D,), float64)``, D = the scenario's maximum
+    in-degree. Slot k (k = 0..D-1) holds the k-th in-neighbour of the agent (the leader
+    first if it is one, then followers by index); unused slots are all zeros (present = 0).
+
+    | idx | observation | unit |
+    | --- | --- | --- |
+    | 0-2 | eta_i = [x_i (north), y_i (east), psi_i (unwrapped)] | m, m, rad |
+    | 3-5 | etadot_i = R(psi_i) nu_i | m/s, m/s, rad/s |
+    | 6-8 | a_i, measured inertial acceleration etaddot_i at t_k under tau_(k-1) (0 at reset) | m/s^2, m/s^2, rad/s^2 |
+    | 9+12k | present: 1 if slot k is an in-neighbour, else 0 | - |
+    | 10+12k | is_leader: 1 if the neighbour is the leader L | - |
+    | 11+12k | w_ij = a_ij / d_i, the neighbour's weight in z_i | - |
+    | 12+12k .. 14+12k | eta_j + E_ij (E_ij = E_iL - E_jL; E_iL for the leader) | m, m, rad |
+    | 15+12k .. 17+12k | etadot_j | m/s, m/s, rad/s |
+    | 18+12k .. 20+12k | a_j (the leader: etaddot_L) | m/s^2, m/s^2, rad/s^2 |
+    | 9+12D .. 11+12D | leader jerk etadddot_L (broadcast) | m/s^3, m/s^3, rad/s^3 |
+    | 12+12D | t | s |
+
+    For the paper's two followers (D = 2): 37 floats; slot 0 is the leader, slot 1 the
+    other follower (spec section 2 lists 31 of them; the 6 flags/weights are added [C]).
+    ``state()`` (centralised critics): followers' [eta_i, nu_i] (6 N), z_i (3 N), eta_L,
+    etadot_L, etaddot_L (9), t (1).
+
+    ## Disturbances
+
+    tau_w(t) = [100 + 50 sin(0.02 t) cos t, 200 + 50 sin(0.03 t) cos(0.8 t), 50 cos(0.01 t)]
+    (N, N, N m, body frame) and Deltad(nu) (``deltaD_mode`` "vector" (default), "diag-matrix"
+    or "off"; spec section 4), both times ``disturbance_scale`` (1 = paper, 0 = nominal,
+    "random" = U[0, 2] per episode). Controllers never observe them; ``infos[agent]
+    ["disturbance"]`` = [tau_w (3), Deltad (3)] for logging.
+
+    ## Rewards
+
+    Per agent, at t_(k+1): ``r_i = -dt [ sum_c (z_ic / zs_c)^2 + 0.01 sum_c (tau_ic /
+    tau_max_c)^2 ]`` with zs = (1 m, 1 m, 0.2 rad): formation error plus a small effort
+    penalty.
+
+    ## Starting State
+
+    From the scenario (6 numbers per follower, nu = 0 in the paper scenarios):
+    ``usv_paper_ex1``: eta_1(0) = [-3, 3, 5 pi/6], eta_2(0) = [-1, -5, pi]; ``usv_train``
+    draws them uniformly around those.
+
+    ## Episode End
+
+    Truncated for all agents at the scenario's duration (30 s = 3000 steps). A non-finite
+    state or one beyond ``STATE_BOUNDS`` terminates all agents (``infos[a]["diverged"]``
+    True) and the last finite observations are returned.
+
+    ## Arguments
+
+    ``usv_formation_v0.parallel_env(scenario="usv_paper_ex1", dt=0.01, substeps=10,
+    duration=None, disturbance_scale=None, deltaD_mode=None, render_mode=None)``; None means
+    "the scenario's value". ``scenario`` is a name or a ``USVScenario``
+    (:func:`smc_gym.scenarios.usv.formation_scenario`). ``reset(seed=..., options=...)``:
+    options are accepted and ignored.
+
+    ## Infos
+
+    ``infos[agent]``: ``t``, ``state`` (eta_i, nu_i: 6), ``reference`` (eta_L + E_iL: 3),
+    ``formation_error`` (z_i: 3), ``control`` (applied tau over [t_k, t_(k+1)); zero at
+    reset), ``disturbance`` (6), ``acceleration`` (a_i), ``disturbance_scale``,
+    ``diverged``. After step k everything but ``control`` is at t_(k+1).
+
+    ## Version History
+
+    * v0: initial release (spec usv_formation.md).
+    """
+
+    metadata: ClassVar[dict] = {
+        "name": "usv_formation_v0",
+        "render_modes": ["human", "rgb_array"],
+        "render_fps": 25,
+        "is_parallelizable": True,
+    }
+    env_id: ClassVar[str] = "usv_formation_v0"
+    plant: ClassVar[str] = "usv"
+    default_dt: ClassVar[float] = 0.01
+    default_substeps: ClassVar[int] = 10
+    schema: ClassVar[dict[str, Param]] = {
+        "disturbance_scale": Param(
+            "float", 1.0, "scale of tau_w and Deltad (-)", low=0.0, high=10.0, extra_choices=("random",)
+        ),
+        "deltaD_mode": Param("choice", "vector", "reading of Deltad (spec 4, 8.4)", choices=dyn.DELTAD_MODES),
+    }
+
+    def __init__(
+        self,
+        scenario: str | Scenario | None = None,
+        *,
+        dt: float | None = None,
+        duration: float | None = None,
+        substeps: int | None = None,
+        render_mode: str | None = None,
+        **kwargs: Any,
+    ) -> None:
+        sc = resolve_scenario(scenario, self.plant)
+        self.scenario = sc
+        where = f"{self.env_id} (scenario {sc.name!r})"
+        self.cfg = resolve_settings(self.schema, sc.settings, kwargs, where)
+        self.dt = float(_positive("dt", self.default_dt if dt is None else dt, where))
+        self.duration = float(_positive("duration", sc.duration if duration is None else duration, where))
+        self.substeps = self.default_substeps if substeps is None else substeps
+        if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) or self.substeps < 1:
+            raise ConfigError(f"{where}: substeps must be an integer >= 1, got {substeps!r}")
+        self.max_steps = max(1, int(round(self.duration / self.dt)))
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ConfigError(f"{where}: render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
+        self.render_mode = render_mode
+
+        n = sc.n_followers
+        self.n_followers = n
+        self.possible_agents = [f"usv_{i + 1}" for i in range(n)]
+        self.agents: list[str] = []
+        adj = sc.adjacency
+        neigh, weights = [], []
+        for i in range(1, n + 1):
+            js = tuple(j for j in range(n + 1) if adj[i][j] > 0.0)
+            d = sum(adj[i][j] for j in js)
+            neigh.append(js)
+            weights.append(tuple(adj[i][j] / d for j in js))
+        d_max = max(len(js) for js in neigh)
+        self._neigh = neigh
+        self._weights = weights
+        self._offsets = sc.offsets
+        self.nominal = USVNominal(
+            dyn.USVParams(), tuple(self.possible_agents), adj, sc.offsets, tuple(neigh), tuple(weights),
+            d_max, _obs_size(d_max),
+        )
+        self._true = dyn.USVParams()
+        high = np.array(TAU_MAX, dtype=np.float64)
+        self._act_low, self._act_high = -high, high
+        self._action_spaces = {a: spaces.Box(-high, high, dtype=np.float64) for a in self.possible_agents}
+        self._obs_spaces = {
+            a: spaces.Box(-np.inf, np.inf, shape=(_obs_size(d_max),), dtype=np.float64) for a in self.possible_agents
+        }
+        self.state_space = spaces.Box(-np.inf, np.inf, shape=(9 * n + 10,), dtype=np.float64)
+        self.np_random, self.np_random_seed = seeding.np_random(None)
+        self._seeded = False
+        self._x: list[list[float]] = []
+        self._history: list | None = None
+        self._fig = None
+
+    # ------------------------------------------------------------------------- spaces
+    def observation_space(self, agent: str) -> spaces.Box:
+        try:
+            return self._obs_spaces[agent]
+        except KeyError:
+            raise KeyError(f"{self.env_id}: unknown agent {agent!r}; possible agents: {self.possible_agents}") from None
+
+    def action_space(self, agent: str) -> spaces.Box:
+        try:
+            return self._action_spaces[agent]
+        except KeyError:
+            raise KeyError(f"{self.env_id}: unknown agent {agent!r}; possible agents: {self.possible_agents}") from None
+
+    @property
+    def t(self) -> float:
+        return self._t
+
+    # ------------------------------------------------------------------------ dynamics
+    def _deriv_fn(self, ep: USVEpisode, xp):
+        p, ds, dm, rhs = self._true, ep.disturbance_scale, ep.deltad_mode, dyn.rhs
+
+        def f(t, x, u):
+            return rhs(t, x, u, p, ds, dm, xp, SCALAR)
+
+        return f
+
+    def _measure_acc(self, t: float, x: list, u: list) -> list:
+        """a_i = etaddot_i at (t, x) under the applied u (true acceleration, spec 6)."""
+        xd = self._f(t, x, u)
+        return dyn.accel(math.cos(x[2]), math.sin(x[2]), (xd[3], xd[4], xd[5]), (x[3], x[4], x[5]))
+
+    # ----------------------------------------------------------------------------- API
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self.np_random, self.np_random_seed = seeding.np_random(seed)
+        rng = self.np_random
+        sc = self.scenario
+        x0 = sc.initial_state.sample(rng)
+        self._leader = sc.reference.sample(rng)
+        ds = self.cfg["disturbance_scale"]
+        if ds == "random":
+            ds = float(rng.uniform(*DS_RANGE))
+        self._ep = USVEpisode(float(ds), dyn.deltad_mode_code(self.cfg["deltaD_mode"]))
+        self._f = self._deriv_fn(self._ep, SCALAR)
+        n = self.n_followers
+        self._x = [[float(v) for v in x0[6 * i: 6 * i + 6]] for i in range(n)]
+        self._u = [[0.0, 0.0, 0.0] for _ in range(n)]
+        self._k = 0
+        self._t = 0.0
+        self.agents = list(self.possible_agents)
+        self._acc = [self._measure_acc(0.0, x, u) for x, u in zip(self._x, self._u)]
+        self._update_leader()
+        obs = self._observations()
+        self._last_obs = obs
+        if self.render_mode is not None:
+            self._history = [self._snapshot()]
+        return {a: o.copy() for a, o in obs.items()}, self._infos()
+
+    def step(self, actions: dict):
+        if not self.agents:
+            raise gym.error.ResetNeeded(f"{self.env_id}: no live agents; call reset() before step()")
+        us = self._check_actions(actions)
+        t0 = self._t
+        x_new = [rk4(self._f, t0, x, u, self.dt, self.substeps) for x, u in zip(self._x, us)]
+        self._k += 1
+        t1 = self._k * self.dt
+        reason = None
+        if not all(math.isfinite(v) for x in x_new for v in x):
+            reason = "non_finite"
+        elif any(abs(v) > b for x in x_new for v, b in zip(x, STATE_BOUNDS)):
+            reason = "state_bounds"
+        if reason is None:
+            acc = [self._measure_acc(t1, x, u) for x, u in zip(x_new, us)]
+            if not all(math.isfinite(v) for a in acc for v in a):
+                reason = "non_finite"
+        if reason is not None:
+            # keep the last finite state and observations; every agent is done
+            self._u = us
+            self._t = t1
+            infos = self._infos()
+            for inf in infos.values():
+                inf["diverged"] = True
+                inf["termination"] = reason
+            agents, self.agents = self.agents, []
+            return (
+                {a: self._last_obs[a].copy() for a in agents},
+                dict.fromkeys(agents, 0.0),
+                dict.fromkeys(agents, True),
+                dict.fromkeys(agents, False),
+                infos,
+            )
+        self._x, self._u, self._acc, self._t = x_new, us, acc, t1
+        self._update_leader()
+        obs = self._observations()
+        self._last_obs = obs
+        rewards = self._rewards()
+        truncated = self._k >= self.max_steps
+        agents = self.agents
+        terms = dict.fromkeys(agents, False)
+        truncs = dict.fromkeys(agents, truncated)
+        infos = self._infos()
+        if truncated:
+            self.agents = []
+        if self._history is not None:
+            self._history.append(self._snapshot())
+            if self.render_mode == "human":
+                self.render()
+        return {a: o.copy() for a, o in obs.items()}, rewards, terms, truncs, infos
+
+    def _check_actions(self, actions: Any) -> list[list[float]]:
+        if not isinstance(actions, dict):
+            raise InvalidActionError(
+                f"{self.env_id}: actions must be a dict {{agent: array of shape (3,)}} for agents {self.agents}, "
+                f"got {type(actions).__name__}"
+            )
+        unknown = sorted(set(actions) - set(self.agents), key=str)
+        if unknown:
+            raise InvalidActionError(
+                f"{self.env_id}: actions given for unknown or finished agent(s) {unknown}; live agents: {self.agents}"
+            )
+        missing = [a for a in self.agents if a not in actions]
+        if missing:
+            raise InvalidActionError(
+                f"{self.env_id}: no action for live agent(s) {missing}; give one body-frame [tau_u (N), tau_v (N), "
+                f"tau_r (N m)] per agent in {self.agents}"
+            )
+        return [
+            validate_action(actions[a], self._act_low, self._act_high, f"{self.env_id} agent {a!r}").tolist()
+            for a in self.possible_agents
+        ]
+
+    # -------------------------------------------------------------------- internals
+    def _update_leader(self) -> None:
+        t = self._t
+        r, rd, rdd = self._leader(t, SCALAR)
+        self._lead = (r, rd, rdd, self._leader.jerk(t, SCALAR))
+
+    def _etadot(self, x: list) -> list:
+        c, s = math.cos(x[2]), math.sin(x[2])
+        return [c * x[3] - s * x[4], s * x[3] + c * x[4], x[5]]
+
+    def _node(self, j: int, etad: list) -> tuple:
+        """(eta, etadot, a) of node j (0 = leader)."""
+        if j == 0:
+            return self._lead[0], self._lead[1], self._lead[2]
+        x = self._x[j - 1]
+        return x[:3], etad[j - 1], self._acc[j - 1]
+
+    def _observations(self) -> dict:
+        etad = [self._etadot(x) for x in self._x]
+        d_max = self.nominal.max_in_degree
+        t, jerk = self._t, self._lead[3]
+        out = {}
+        self._z = []
+        for i, agent in enumerate(self.possible_agents):
+            x = self._x[i]
+            o = x[:3] + etad[i] + list(self._acc[i])
+            e_i = self._offsets[i]
+            z = list(x[:3])
+            for j, w in zip(self._neigh[i], self._weights[i]):
+                eta_j, etad_j, a_j = self._node(j, etad)
+                e_ij = e_i if j == 0 else [e_i[c] - self._offsets[j - 1][c] for c in range(3)]
+                p = [eta_j[c] + e_ij[c] for c in range(3)]
+                z = [z[c] - w * p[c] for c in range(3)]
+                o += [1.0, 1.0 if j == 0 else 0.0, w] + p + list(etad_j) + list(a_j)
+            o += [0.0] * (SLOT * (d_max - len(self._neigh[i])))
+            o += list(jerk) + [t]
+            self._z.append(z)
+            out[agent] = np.array(o, dtype=np.float64)
+        return out
+
+    def _rewards(self) -> dict:
+        out = {}
+        for i, agent in enumerate(self.possible_agents):
+            z, u = self._z[i], self._u[i]
+            ez = sum((z[c] / Z_SCALE[c]) ** 2 for c in range(3))
+            eu = sum((u[c] / TAU_MAX[c]) ** 2 for c in range(3))
+            out[agent] = float(-self.dt * (ez + EFFORT_WEIGHT * eu))
+        return out
+
+    def _disturbance(self, x: list) -> list:
+        ds = self._ep.disturbance_scale
+        tw = dyn.tau_w(self._t, SCALAR)
+        dd = dyn.delta_d(x[3], x[4], x[5], self._ep.deltad_mode, SCALAR)
+        return [ds * v for v in tw] + [ds * v for v in dd]
+
+    def _infos(self) -> dict:
+        eta_l = self._lead[0]
+        out = {}
+        for i, agent in enumerate(self.possible_agents):
+            x = self._x[i]
+            out[agent] = {
+                "t": self._t,
+                "state": np.array(x, dtype=np.float64),
+                "reference": np.array([eta_l[c] + self._offsets[i][c] for c in range(3)], dtype=np.float64),
+                "formation_error": np.array(self._z[i], dtype=np.float64),
+                "control": np.array(self._u[i], dtype=np.float64),
+                "disturbance": np.array(self._disturbance(x), dtype=np.float64),
+                "acceleration": np.array(self._acc[i], dtype=np.float64),
+                "disturbance_scale": self._ep.disturbance_scale,
+                "diverged": False,
+            }
+        return out
+
+    def state(self) -> np.ndarray:
+        """Global view: [eta_i, nu_i] per follower (6 N), z_i (3 N), eta_L, etadot_L, etaddot_L, t."""
+        if not self._x:
+            raise gym.error.ResetNeeded(f"{self.env_id}: call reset() before state()")
+        v = [c for x in self._x for c in x] + [c for z in self._z for c in z]
+        v += list(self._lead[0]) + list(self._lead[1]) + list(self._lead[2]) + [self._t]
+        return np.array(v, dtype=np.float64)
+
+    # -------------------------------------------------------------------------- render
+    def _snapshot(self):
+        return (self._t, [list(x[:3]) for x in self._x], list(self._lead[0]))
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn(f"{self.env_id}: render() called without render_mode; pass render_mode='rgb_array'")
+            return None
+        import matplotlib
+
+        if self.render_mode == "rgb_array":
+            matplotlib.use("Agg", force=False)
+        import matplotlib.pyplot as plt
+
+        if self._fig is None:
+            self._fig = plt.figure(figsize=(5.6, 5.6), dpi=80)
+        fig = self._fig
+        fig.clf()
+        self._draw(fig)
+        fig.canvas.draw()
+        if self.render_mode == "human":
+            plt.pause(1e-3)
+            return None
+        return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+
+    def _draw(self, fig) -> None:
+        ax = fig.add_subplot(1, 1, 1)
+        hist = self._history or []
+        n = self.n_followers
+        colors = [f"C{i % 10}" for i in range(n)]
+        lead = np.array([h[2] for h in hist]) if hist else np.zeros((0, 3))
+        # north-east plane: east on the horizontal axis, north up
+        if len(lead):
+            ax.plot(lead[:, 1], lead[:, 0], "k--", lw=1, label="leader L")
+        for i in range(n):
+            p = np.array([h[1][i] for h in hist]) if hist else np.zeros((0, 3))
+            if len(p):
+                ax.plot(p[:, 1], p[:, 0], "-", color=colors[i], lw=1.2, label=self.possible_agents[i])
+        eta_l = self._lead[0]
+        ax.plot([eta_l[1]], [eta_l[0]], "k^", ms=8)
+        ax.quiver([eta_l[1]], [eta_l[0]], [math.sin(eta_l[2])], [math.cos(eta_l[2])], color="k", scale=12)
+        for i, x in enumerate(self._x):
+            slot = [eta_l[c] + self._offsets[i][c] for c in range(3)]
+            ax.plot([slot[1]], [slot[0]], "o", mfc="none", color=colors[i], ms=10)
+            ax.plot([x[1]], [x[0]], "s", color=colors[i], ms=6)
+            ax.quiver([x[1]], [x[0]], [math.sin(x[2])], [math.cos(x[2])], color=colors[i], scale=12)
+        ax.set_xlabel("east y [m]")
+        ax.set_ylabel("north x [m]")
+        ax.set_aspect("equal", adjustable="datalim")
+        ax.set_title(f"t = {self._t:.2f} s  (o: desired slots)")
+        ax.legend(loc="upper right", fontsize=7)
+
+    def close(self) -> None:
+        if self._fig is not None:
+            import matplotlib.pyplot as plt
+
+            plt.close(self._fig)
+            self._fig = None
+
+
+def _positive(name: str, value: Any, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
+        raise ConfigError(f"{where}: {name} must be a finite number > 0, got {value!r}")
+    return value
+
