@@ -1,0 +1,118 @@
+"""Adaptive second-order fast nonsingular terminal SMC of seed 003 (ASOFNTSMC, spec 6.1).
+
+Per follower, in the inertial frame (paper eqs. 10-21, restored in spec 6.1)::
+
+    s1    = zdot + K1 z,   s1dot = zddot + K1 zdot           (zddot from measured a_i, a_j)
+    s2    = s1 + K2 sig(s1)^(g/h) + K3 sig(s1dot)^(a/b)
+    taubardot = tau_eq + tau_sw                               (the sign sits in taubardot)
+    tau_eq = M_eta [ -K1 M_eta^-1 X - Minvdot X + K1 SA + SJ
+                     - (b/a) K3^-1 (1 + (g/h) K2 |s1|^(g/h-1)) sig(s1dot)^(2-a/b) ] + Ndot
+    tau_sw = -M_eta (bh0 + bh1 q1 + bh2 q2) sgn(s2),   q1 = ||nu|| ||etadot||, q2 = q1 ||etadot||
+    bhdot_k = (a/b) phi_k kappa q_k,   kappa = sum_c k3c |s1dot_c|^(a/b-1) |s2_c|
+
+with X = taubar - N, SA = sum_j w_ij a_j, SJ = sum_j w_ij jerk_j (leader: its broadcast
+jerk; a follower: (a_j,k - a_j,k-1) / dt, 0 at k = 0). Discrete update (spec 6.1, order
+matters): tau_k = clip(R^T taubar_k); taubar_(k+1) = taubar_k + dt (tau_eq + tau_sw);
+anti-windup taubar_(k+1) <- R clip(R^T taubar_(k+1)); bh_(k+1) = clip(bh_k + dt bhdot, 0, bh_max).
+Internal states: taubar (3), bh (3), a started flag, the previous a_j of every slot (3 each).
+ASONTSMC (spec 6.2) is the same law with K2 = 0 (:mod:`agents.usv.asontsmc`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from agents.usv.common import USVPolicy
+from smc_gym.backend import sig
+from smc_gym.dynamics import usv as dyn
+
+
+@dataclass(frozen=True)
+class ASOFNTSMCGains:
+    K1: tuple[float, float, float] = (2.0, 1.0, 1.0)  # [P]
+    K2: tuple[float, float, float] = (1.0, 1.0, 1.0)  # [P]
+    K3: tuple[float, float, float] = (2.0, 1.0, 1.0)  # [P]
+    a: int = 7  # a/b = 7/5, odd a, b, 1 < a/b < 2 [C]
+    b: int = 5
+    g: int = 9  # g/h = 9/5 > a/b, odd g, h [C]
+    h: int = 5
+    phi: tuple[float, float, float] = (0.05, 0.005, 0.0005)  # adaptation rates [C]
+    bh0: tuple[float, float, float] = (0.0, 0.0, 0.0)  # initial adaptive gains [C]
+    bh_max: tuple[float, float, float] = (5.0, 0.5, 0.1)  # projection caps [C]
+    anti_windup: bool = True  # [C]
+
+
+class ASOFNTSMC(USVPolicy):
+    name = "usv/asofntsmc"
+    gains_cls = ASOFNTSMCGains
+
+    def initial_state(self):
+        g = self.gains
+        return [0.0, 0.0, 0.0] + [float(v) for v in g.bh0] + [0.0] + [0.0] * (3 * self.n_slots)
+
+    def law(self, o, st, xp):
+        g, p, dt = self.gains, self.p, self.dt
+        K1, K2, K3 = g.K1, g.K2, g.K3
+        ab, gh = g.a / g.b, g.g / g.h
+        tb = st[0:3]
+        bh = st[3:6]
+        started = st[6]
+        aprev = st[7:]
+        eta, etad, a, slots, jL = self.parse(o)
+        z, zd, zdd, sa = self.generalized_errors(eta, etad, a, slots)
+        # neighbour jerks: the leader's is broadcast, a follower's is a backward difference
+        sj = [0.0 * eta[0]] * 3
+        a_next = []
+        for k, (pres, lead, w, _, _, A) in enumerate(slots):
+            Ap = aprev[3 * k:3 * k + 3]
+            for c in range(3):
+                jf = started * (A[c] - Ap[c]) / dt
+                sj[c] = sj[c] + w * (lead * jL[c] + (1.0 - lead) * pres * jf)
+            a_next += [A[0], A[1], A[2]]
+
+        s1 = [zd[c] + K1[c] * z[c] for c in range(3)]
+        s1d = [zdd[c] + K1[c] * zd[c] for c in range(3)]
+        s2 = [s1[c] + K2[c] * sig(s1[c], gh, xp) + K3[c] * sig(s1d[c], ab, xp) for c in range(3)]
+
+        psi = eta[2]
+        cs, sn = xp.cos(psi), xp.sin(psi)
+        nu = dyn.rot_t(cs, sn, etad)
+        r = nu[2]
+        N = dyn.n_eta(p, cs, sn, nu)
+        Nd = dyn.n_eta_dot(p, cs, sn, nu, a)
+        X = [tb[c] - N[c] for c in range(3)]
+        mix = dyn.m_eta_inv_mul(p, cs, sn, X)
+        mdx = dyn.m_eta_inv_dot_mul(p, cs, sn, r, X)
+        inner = []
+        for c in range(3):
+            fr = (g.b / g.a) / K3[c] * (1.0 + gh * K2[c] * xp.abs(s1[c]) ** (gh - 1.0)) * sig(s1d[c], 2.0 - ab, xp)
+            inner.append(-K1[c] * mix[c] - mdx[c] + K1[c] * sa[c] + sj[c] - fr)
+        # switching part: one M_eta product for both terms
+        nv2 = etad[0] * etad[0] + etad[1] * etad[1] + etad[2] * etad[2]
+        nrm = xp.sqrt(nv2)
+        q1 = nrm * nrm  # ||nu|| ||etadot|| (equal norms)
+        q2 = q1 * nrm
+        bq = bh[0] + bh[1] * q1 + bh[2] * q2
+        for c in range(3):
+            inner[c] = inner[c] - bq * xp.sign(s2[c])
+        tdot = dyn.m_eta_mul(p, cs, sn, inner)
+        tdot = [tdot[c] + Nd[c] for c in range(3)]
+
+        # applied action from the state before the update (step 1)
+        tmax = self.tau_max
+        body = dyn.rot_t(cs, sn, tb)
+        u = [xp.clip(body[c], -tmax[c], tmax[c]) for c in range(3)]
+        # steps 3-4: Euler, anti-windup in the body frame
+        tb_new = [tb[c] + dt * tdot[c] for c in range(3)]
+        if g.anti_windup:
+            bn = dyn.rot_t(cs, sn, tb_new)
+            tb_new = dyn.rot(cs, sn, [xp.clip(bn[c], -tmax[c], tmax[c]) for c in range(3)])
+        # step 5: projected adaptation
+        kappa = K3[0] * xp.abs(s1d[0]) ** (ab - 1.0) * xp.abs(s2[0])
+        kappa = kappa + K3[1] * xp.abs(s1d[1]) ** (ab - 1.0) * xp.abs(s2[1])
+        kappa = kappa + K3[2] * xp.abs(s1d[2]) ** (ab - 1.0) * xp.abs(s2[2])
+        qs = (1.0, q1, q2)
+        bh_new = [
+            xp.clip(bh[k] + dt * ab * g.phi[k] * kappa * qs[k], 0.0, g.bh_max[k]) for k in range(3)
+        ]
+        return u, tb_new + bh_new + [started * 0.0 + 1.0] + a_next
