@@ -103,6 +103,12 @@ class SMCEnv(gym.Env):
             raise ConfigError(f"{self.env_id}: render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode
 
+        n0 = len(self.scenario.initial_state.values)
+        if self.state_names and n0 != len(self.state_names):
+            raise ConfigError(
+                f"{self.env_id}: scenario {self.scenario.name!r} initial_state has {n0} entries, "
+                f"expected {len(self.state_names)} ({', '.join(self.state_names)})"
+            )
         self._configure()  # plant: parameters, limits (from self.cfg)
         high = np.asarray(self.action_high(), dtype=np.float64)
         self._act_low, self._act_high = -high, high

@@ -22,11 +22,12 @@ from smc_gym.scenarios.base import (
     set_index,
     stack,
 )
+from smc_gym.scenarios.io import load_scenario, scenario_from_dict
 
 __all__ = [
     "ConstantReference", "FixedState", "RandomSteps", "Reference", "Scenario", "SineReference",
     "StepSequence", "UniformState", "get_scenario", "list_scenarios", "resolve_scenario",
-    "set_index", "stack",
+    "set_index", "stack", "scenario_from_dict", "load_scenario",
 ]
 
 
