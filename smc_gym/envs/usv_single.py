@@ -1,0 +1,141 @@
+"""Single-agent Gymnasium view of the USV formation (``gym.make("smc_gym/USVFormation-v0")``)."""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from smc_gym.envs.base import validate_action
+from smc_gym.envs.usv_formation import USVFormationParallelEnv
+from smc_gym.errors import InvalidActionError
+
+_STACKED = ("state", "reference", "formation_error", "control", "disturbance", "acceleration")
+
+
+class USVFormationGymEnv(gym.Env):
+    """## Description
+
+    The USV leader-follower formation of :class:`~smc_gym.envs.usv_formation.
+    USVFormationParallelEnv` (seed 003; see its env card for the dynamics, disturbances,
+    per-agent observation layout and rewards) as one Gymnasium env that controls all N
+    followers at once (a centralised controller, or the stacked paper controllers:
+    ``agents.make_policy("usv/asofntsmc", env)``).
+
+    ## Action Space
+
+    ``Box((3N,), float64)``: [tau_1, ..., tau_N], each the body-frame [tau_u (N), tau_v (N),
+    tau_r (N m)] with |tau_u|, |tau_v| <= 2500 N, |tau_r| <= 1000 N m (clipped). Wrong
+    shape/type or NaN/inf raise ``InvalidActionError`` (a ``ValueError``).
+
+    ## Observation Space
+
+    ``Box(-inf, inf, (N n_obs,), float64)``: the followers' observations concatenated in
+    agent order (usv_1 first); n_obs = 13 + 12 D (37 for the paper's two followers).
+
+    ## Rewards
+
+    The sum of the followers' rewards.
+
+    ## Episode End
+
+    Terminated when the parallel env terminates (divergence, ``info["diverged"]``),
+    truncated at the scenario's duration.
+
+    ## Info
+
+    ``t``, ``diverged``, and the per-agent arrays concatenated in agent order: ``state``
+    (6N), ``reference`` (3N), ``formation_error`` (3N), ``control`` (3N), ``disturbance``
+    (6N), ``acceleration`` (3N); ``agents``: the per-agent info dicts.
+
+    ## Arguments
+
+    Those of the parallel env: ``gym.make("smc_gym/USVFormation-v0", scenario="usv_paper_ex1",
+    dt=0.01, substeps=10, duration=None, disturbance_scale=None, deltaD_mode=None,
+    render_mode=None)``.
+
+    ## Version History
+
+    * v0: initial release (spec usv_formation.md).
+    """
+
+    metadata: ClassVar[dict] = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
+    env_id: ClassVar[str] = "smc_gym/USVFormation-v0"
+
+    def __init__(self, scenario=None, *, render_mode: str | None = None, **kwargs: Any) -> None:
+        self.par = USVFormationParallelEnv(scenario, render_mode=render_mode, **kwargs)
+        self.render_mode = render_mode
+        self.agents = list(self.par.possible_agents)
+        self.n_followers = len(self.agents)
+        self.n_obs = self.par.nominal.obs_size
+        high = np.tile(self.par._act_high, self.n_followers)
+        self._act_low, self._act_high = -high, high
+        self.action_space = spaces.Box(-high, high, dtype=np.float64)
+        self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.n_obs * self.n_followers,), dtype=np.float64)
+
+    @property
+    def dt(self) -> float:
+        return self.par.dt
+
+    @property
+    def nominal(self):
+        return self.par.nominal
+
+    @property
+    def scenario(self):
+        return self.par.scenario
+
+    @property
+    def duration(self) -> float:
+        return self.par.duration
+
+    @property
+    def max_steps(self) -> int:
+        return self.par.max_steps
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        obs, infos = self.par.reset(seed=seed, options=options)
+        self._np_random = self.par.np_random  # one random stream: the parallel env's
+        return self._cat(obs), self._stack(infos)
+
+    def step(self, action):
+        if not self.par.agents:
+            raise gym.error.ResetNeeded(f"{self.env_id}: call reset() before step()")
+        try:
+            a = validate_action(action, self._act_low, self._act_high, self.env_id)
+        except InvalidActionError as exc:
+            raise InvalidActionError(
+                f"{exc} (expected the {self.n_followers} followers' body-frame [tau_u, tau_v, tau_r] stacked in the "
+                f"order {self.agents})"
+            ) from None
+        acts = {ag: a[3 * i:3 * i + 3] for i, ag in enumerate(self.agents)}
+        obs, rew, terms, truncs, infos = self.par.step(acts)
+        terminated = any(terms.values())
+        truncated = any(truncs.values()) and not terminated
+        return self._cat(obs), float(sum(rew.values())), terminated, truncated, self._stack(infos)
+
+    def _cat(self, obs: dict) -> np.ndarray:
+        return np.concatenate([obs[a] for a in self.agents])
+
+    def _stack(self, infos: dict) -> dict:
+        first = infos[self.agents[0]]
+        out: dict[str, Any] = {"t": first["t"], "diverged": any(infos[a]["diverged"] for a in self.agents)}
+        for k in _STACKED:
+            out[k] = np.concatenate([infos[a][k] for a in self.agents])
+        out["disturbance_scale"] = first["disturbance_scale"]
+        if "termination" in first:
+            out["termination"] = first["termination"]
+        out["agents"] = infos
+        return out
+
+    def state(self) -> np.ndarray:
+        return self.par.state()
+
+    def render(self):
+        return self.par.render()
+
+    def close(self) -> None:
+        self.par.close()
