@@ -78,20 +78,41 @@ def rhs(x, u, D, p: CartPoleParams, xp=SCALAR) -> list:
     return [thd, thdd, xcd, xcdd]
 
 
-def rhs_perturbed(t, x, u, p: CartPoleParams, us, ds, xp=SCALAR) -> tuple:
-    """rhs with the paper's perturbation D = us (Delta_f + Delta_g u) + ds sin t, fused.
+def make_rhs(p: CartPoleParams, us, ds, xp=SCALAR):
+    """The plant's right-hand side with the paper's perturbation, parameters bound once.
 
-    One function (no helper calls) because it runs 40 times per control step; it must equal
-    ``rhs(x, u, us * (delta_f + delta_g * u) + ds * sin(t), p)`` (a test checks it).
+    Returns ``f(t, x, u) -> (thetadot, thetaddot, x_cdot, x_cddot)`` with
+    D = us (Delta_f + Delta_g u_0) + ds sin t (spec section 4). Constants are bound as locals
+    because f runs 40 times per control step; ``us``, ``ds`` may be floats or (N,) arrays.
+    It equals ``rhs(x, u_0, D, p)`` (a test checks it).
     """
-    th, thd, _, xcd = x
-    s, c = xp.sin(th), xp.cos(th)
+    sin, cos = xp.sin, xp.cos
+    g, m, l = p.g, p.m, p.l
     mt = p.mc + p.m
-    ml = p.m * p.l
-    thd2 = thd * thd
-    D = us * (0.5 * (s + xp.cos(thd)) + 0.2 * c * u) + ds * xp.sin(t)
-    thdd = (p.g * s - ml * thd2 * c * s / mt + (c / mt) * u) / (p.l * (4.0 / 3.0 - p.m * c * c / mt)) + D
-    return thd, thdd, xcd, (u - ml * thd2 * s + ml * thdd * c) / mt
+    ml = m * l
+    ml_mt = ml / mt
+    m_mt = m / mt
+    inv_mt = 1.0 / mt
+    l43 = 4.0 / 3.0 * l
+    lm_mt = l * m_mt
+
+    def f(t, x, u):
+        th, thd, _, xcd = x
+        u0 = u[0]
+        s = sin(th)
+        c = cos(th)
+        thd2 = thd * thd
+        thdd = (g * s - ml_mt * thd2 * c * s + inv_mt * c * u0) / (l43 - lm_mt * c * c) + (
+            us * (0.5 * (s + cos(thd)) + 0.2 * c * u0) + ds * sin(t)
+        )
+        return thd, thdd, xcd, (u0 - ml * thd2 * s + ml * thdd * c) * inv_mt
+
+    return f
+
+
+def rhs_perturbed(t, x, u, p: CartPoleParams, us, ds, xp=SCALAR) -> tuple:
+    """One evaluation of :func:`make_rhs` (for tests and one-off use)."""
+    return make_rhs(p, us, ds, xp)(t, x, [u])
 
 
 def energy(x, p: CartPoleParams) -> float:

@@ -156,34 +156,41 @@ def rhs(x, tau, gext, Jxx, Jyy, Jzz, magl=0.0, m22_printed=0.0, xp=SCALAR) -> tu
     phi, theta, _, phid, thetad, psid = x
     sp, cp, st, ct = xp.sin(phi), xp.cos(phi), xp.sin(theta), xp.cos(theta)
     cpct, spct = cp * ct, sp * ct
-    # omega = Psi Thetadot, beta = J Psidot Thetadot + omega x J omega  (C Thetadot = Psi^T beta)
+    # omega = Psi Thetadot; Psidot Thetadot = (-ct thd psid, -a2, -a3)
     w1 = phid - st * psid
     w2 = cp * thetad + spct * psid
-    w3 = -sp * thetad + cpct * psid
-    q1 = tau[0] + Jxx * ct * thetad * psid - (Jzz - Jyy) * w2 * w3
-    q2 = tau[1] - magl * cpct - Jyy * (-sp * phid * thetad + (cpct * phid - sp * st * thetad) * psid) - (Jxx - Jzz) * w3 * w1
-    q3 = tau[2] + magl * spct + Jzz * (cp * phid * thetad + (spct * phid + cp * st * thetad) * psid) - (Jyy - Jxx) * w1 * w2
+    w3 = cpct * psid - sp * thetad
+    pt = phid * thetad
+    a2 = sp * pt - (cpct * phid - sp * st * thetad) * psid
+    a3 = cp * pt + (spct * phid + cp * st * thetad) * psid
+    dyz = Jyy - Jzz
+    # q = Gamma_b - beta, beta = J Psidot Thetadot + omega x J omega  (C Thetadot = Psi^T beta)
+    q1 = tau[0] + Jxx * ct * thetad * psid + dyz * w2 * w3
+    q2 = tau[1] - magl * cpct + Jyy * a2 + (Jzz - Jxx) * w3 * w1
+    q3 = tau[2] + magl * spct + Jzz * a3 + (Jxx - Jyy) * w1 * w2
     # r = Psi^T (Gamma_b - beta) + Gamma_ext
     r1 = q1 + gext[0]
     r2 = cp * q2 - sp * q3 + gext[1]
-    r3 = -st * q1 + spct * q2 + cpct * q3 + gext[2]
-    # M^-1 r, Cramer (M12 = 0)
-    s2, c2 = sp * sp, cp * cp
-    b = (1.0 - m22_printed) * (Jyy * c2 + Jzz * s2) + m22_printed * (Jyy * s2 + Jzz * c2)
+    r3 = spct * q2 + cpct * q3 - st * q1 + gext[2]
+    # M entries (M12 = 0): b = M22, e = M13, f = M23, c = M33; then Cramer
+    s2 = sp * sp
+    c2 = cp * cp
+    b = Jzz + dyz * (c2 + m22_printed * (s2 - c2))
     e = -Jxx * st
-    f = (Jyy - Jzz) * sp * cp * ct
-    c = Jxx * st * st + ct * ct * (Jyy * s2 + Jzz * c2)
+    f = dyz * sp * cpct
+    c = Jxx * st * st + ct * ct * (Jzz + dyz * s2)
     A11 = b * c - f * f
     A12 = e * f
     A13 = -b * e
+    af = Jxx * f
     inv = 1.0 / (Jxx * A11 + e * A13)
     return (
         phid,
         thetad,
         psid,
         (A11 * r1 + A12 * r2 + A13 * r3) * inv,
-        (A12 * r1 + (Jxx * c - e * e) * r2 - Jxx * f * r3) * inv,
-        (A13 * r1 - Jxx * f * r2 + Jxx * b * r3) * inv,
+        (A12 * r1 + (Jxx * c - e * e) * r2 - af * r3) * inv,
+        (A13 * r1 - af * r2 + Jxx * b * r3) * inv,
     )
 
 

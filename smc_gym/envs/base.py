@@ -112,6 +112,7 @@ class SMCEnv(gym.Env):
         self._configure()  # plant: parameters, limits (from self.cfg)
         high = np.asarray(self.action_high(), dtype=np.float64)
         self._act_low, self._act_high = -high, high
+        self._lo_list, self._hi_list = (-high).tolist(), high.tolist()
         self.action_space = spaces.Box(-high, high, dtype=np.float64)
         n_obs = len(self.obs_names)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float64)
@@ -207,9 +208,16 @@ class SMCEnv(gym.Env):
     def step(self, action):
         if not self._x:
             raise gym.error.ResetNeeded(f"{self.env_id}: call reset() before step()")
-        u_arr = validate_action(action, self._act_low, self._act_high, self.env_id)
+        if type(action) is np.ndarray and action.dtype == np.float64 and action.shape == self._act_low.shape:
+            # fast path for the common case: a float64 array of the right shape
+            u = action.tolist()
+            if not all(map(math.isfinite, u)):
+                raise InvalidActionError(f"{self.env_id}: action must be finite, got {u}")
+            u = [lo if v < lo else (hi if v > hi else v) for v, lo, hi in zip(u, self._lo_list, self._hi_list)]
+        else:
+            u = validate_action(action, self._act_low, self._act_high, self.env_id).tolist()
         t0 = self._t
-        u, aux = self._actuate(u_arr.tolist(), t0, self._aux, self._ep, SCALAR)
+        u, aux = self._actuate(u, t0, self._aux, self._ep, SCALAR)
         x_new = rk4(self._f, t0, self._x, u, self.dt, self.substeps)
         self._k += 1
         t1 = self._k * self.dt

@@ -122,12 +122,7 @@ class CartPoleEnv(SMCEnv):
         return CartPoleEpisode(us, ds)
 
     def _deriv_fn(self, ep, xp):
-        p, us, ds, rhs = self._true, ep.uncertainty_scale, ep.disturbance_scale, cp.rhs_perturbed
-
-        def f(t, x, u):
-            return rhs(t, x, u[0], p, us, ds, xp)
-
-        return f
+        return cp.make_rhs(self._true, ep.uncertainty_scale, ep.disturbance_scale, xp)
 
     def _observe(self, t, x, aux, u, ref, ep, xp):
         r, rd, rdd = ref
