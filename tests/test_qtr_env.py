@@ -128,7 +128,7 @@ def test_delta_m_at_rk4_stage_times():
     fine.reset(seed=0)
     for _ in range(3):
         ref = fine.step(np.zeros(3))[4]["state"]
-    assert np.allclose(info["state"], ref, rtol=1e-11, atol=0)
+    assert np.allclose(info["state"], ref, rtol=1e-9, atol=0)  # RK4 error O(dt^5)
     # a ZOH Delta M (held at t_k) would give p(3 dt) ~ 6 * 3 dt, off by ~1.2e-5 rad/s
     assert abs(info["state"][1] - 6 * 0.003) > 1e-5
 
