@@ -44,8 +44,14 @@ class MultiTrajectory:
         return self.agents[agent]
 
 
-def run_parallel(env: Any, policies: Any, seed: int | None = None, max_steps: int | None = None) -> MultiTrajectory:
-    """Roll out one episode; stops at truncation, termination or ``max_steps``."""
+def run_parallel(
+    env: Any, policies: Any, seed: int | None = None, max_steps: int | None = None, record_policy_state: bool = False
+) -> MultiTrajectory:
+    """Roll out one episode; stops at truncation, termination or ``max_steps``.
+
+    ``record_policy_state``: also keep each policy's internal ``state`` list after every
+    step in ``extras["policy_states"][agent]`` (an array (K, n_state)), e.g. adaptive gains.
+    """
     if isinstance(policies, str):
         from agents.registry import make_policy
 
@@ -62,6 +68,7 @@ def run_parallel(env: Any, policies: Any, seed: int | None = None, max_steps: in
         a: {"s": [], "r": [], "z": [], "o": [], "d": [], "a": [], "u": [], "w": []} for a in env.possible_agents
     }
     ts, lead = [], []
+    pstates: dict[str, list] = {a: [] for a in env.possible_agents}
 
     def record(obs, infos):
         a0 = env.possible_agents[0]
@@ -85,6 +92,8 @@ def run_parallel(env: Any, policies: Any, seed: int | None = None, max_steps: in
             rec[a]["a"].append(np.asarray(actions[a], dtype=np.float64))
             rec[a]["u"].append(infos[a]["control"])
             rec[a]["w"].append(rew[a])
+            if record_policy_state:
+                pstates[a].append([float(v) for v in getattr(policies[a], "state", [])])
         k += 1
         if any(inf.get("diverged", False) for inf in infos.values()):
             diverged = True
@@ -98,4 +107,5 @@ def run_parallel(env: Any, policies: Any, seed: int | None = None, max_steps: in
         )
         for a, r in rec.items()
     }
-    return MultiTrajectory(np.array(ts), agents, np.array(lead), diverged, truncated, seed)
+    extras = {"policy_states": {a: np.array(v) for a, v in pstates.items()}} if record_policy_state else {}
+    return MultiTrajectory(np.array(ts), agents, np.array(lead), diverged, truncated, seed, extras)
