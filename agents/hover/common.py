@@ -32,6 +32,7 @@ from smc_gym.errors import ConfigError, check_keys
 # observation layout of smc_gym/QuanserHover3DOF-v0
 THETA, THETADOT, THETA_D, THETADOT_D, THETADDOT_D, VOLTAGE = 0, 3, 6, 9, 12, 15
 TORQUE_HIGH = hv.torque_authority()
+_ZERO3 = (0.0, 0.0, 0.0)
 
 
 class HoverSTWPolicy(ComponentPolicy):
@@ -65,24 +66,23 @@ class HoverSTWPolicy(ComponentPolicy):
         return [0.0, 0.0, 0.0]  # I (roll, pitch, yaw), rad/s^2 per unit gain
 
     def law(self, o, s, xp):
-        g, p = self.gains, self.nominal
+        g, p, dt = self.gains, self.nominal, self.dt
         s1, s2 = self.exponents()
+        k1, k2, lam = g.k1, g.k2, g.lam
         phi, th = o[0], o[1]
-        x = (phi, th, o[2], o[3], o[4], o[5])
-        # -M^-1 C Thetadot at the measured state (explicit Cramer solve inside rhs)
-        _, _, _, n1, n2, n3 = hv.rhs(x, (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), p.Jxx, p.Jyy, p.Jzz, 0.0, p.m22_printed, xp)
-        neg_minv_c = (n1, n2, n3)
-        v, s_next = [], []
-        for i in range(3):
-            d = o[THETA + i] - o[THETA_D + i]
-            dd = o[THETADOT + i] - o[THETADOT_D + i]
-            si = dd + g.lam[i] * d
-            psi_nom = neg_minv_c[i] - o[THETADDOT_D + i] + g.lam[i] * dd
-            v.append(-psi_nom - g.k1[i] * sig(si, s1, xp) - g.k2[i] * s[i])
-            s_next.append(s[i] + self.dt * sig(si, s2, xp))
+        # -M^-1 C Thetadot at the measured state (the explicit Cramer solve of the plant rhs)
+        _, _, _, n1, n2, n3 = hv.rhs(o[0:6], _ZERO3, _ZERO3, p.Jxx, p.Jyy, p.Jzz, 0.0, p.m22_printed, xp)
+        d1, d2, d3 = o[0] - o[6], o[1] - o[7], o[2] - o[8]
+        e1, e2, e3 = o[3] - o[9], o[4] - o[10], o[5] - o[11]
+        z1, z2, z3 = e1 + lam[0] * d1, e2 + lam[1] * d2, e3 + lam[2] * d3
+        # v = -psi_nom - k1 sig(s)^sigma1 - k2 I,  psi_nom = -M^-1 C Thetadot - Thetaddot_d + Lambda deltadot
+        v1 = o[12] - n1 - lam[0] * e1 - k1[0] * sig(z1, s1, xp) - k2[0] * s[0]
+        v2 = o[13] - n2 - lam[1] * e2 - k1[1] * sig(z2, s1, xp) - k2[1] * s[1]
+        v3 = o[14] - n3 - lam[2] * e3 - k1[2] * sig(z3, s1, xp) - k2[2] * s[2]
+        s_next = [s[0] + dt * sig(z1, s2, xp), s[1] + dt * sig(z2, s2, xp), s[2] + dt * sig(z3, s2, xp)]
         sp, cp, st, ct = xp.sin(phi), xp.cos(phi), xp.sin(th), xp.cos(th)
         # Gamma = J Psi(Theta_m) v
-        u = [p.Jxx * (v[0] - st * v[2]), p.Jyy * (cp * v[1] + sp * ct * v[2]), p.Jzz * (-sp * v[1] + cp * ct * v[2])]
+        u = [p.Jxx * (v1 - st * v3), p.Jyy * (cp * v2 + sp * ct * v3), p.Jzz * (cp * ct * v3 - sp * v2)]
         if self.voltage_out:
             h = TORQUE_HIGH
             u = [xp.clip(u[i], -h[i], h[i]) for i in range(3)]
