@@ -178,7 +178,9 @@ class SMCVectorEnv(VectorEnv):
         t0 = self._t.copy()
         u_cmd = list(a.T)
         u, aux = p._actuate(u_cmd, t0, list(self._aux), self._ep_b, ARRAY)
-        u = [np.asarray(c, dtype=np.float64) * np.ones(N) for c in u]
+        # the plant input object goes to the plant as the hook returned it (it may carry
+        # per-step event flags as attributes); the components are recorded
+        u_arr = np.array([np.asarray(c, dtype=np.float64) * np.ones(N) for c in u])
         x_new = np.array(rk4(self._f, t0, list(self._x), u, self.dt, self.substeps))
         bad = ~np.isfinite(x_new).all(axis=0)
         if p._bounds is not None:
@@ -194,7 +196,6 @@ class SMCVectorEnv(VectorEnv):
         new_aux = np.array([np.asarray(c, dtype=np.float64) * np.ones(N) for c in new_aux]) if new_aux else self._aux
         self._aux[:, ok] = new_aux[:, ok]
         u_prev = self._u.copy()
-        u_arr = np.array(u)
         self._u[:, ok] = u_arr[:, ok]
         self._k[ok] += 1
         self._t[ok] = self._k[ok] * self.dt

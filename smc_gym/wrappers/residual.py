@@ -30,7 +30,9 @@ class ResidualSMC(gym.Wrapper):
     Args:
         env: an smc_gym single-agent env (physical action Box).
         base_policy: a policy with ``reset()`` and ``act(obs)`` built for ``env``.
-        scale: residual scale per action entry, in the action's physical unit (N, N m, ...).
+        scale: residual scale per action entry, in the action's physical unit (N, N m, ...);
+            a scalar applies to every entry, and a vector whose length divides the action's
+            (one vessel of the stacked USV view) is tiled.
         agent_period: control steps per agent step (k >= 1).
         base_action_in_obs: append u_base / action_high to the agent's observation.
     """
@@ -48,7 +50,10 @@ class ResidualSMC(gym.Wrapper):
         if not isinstance(box, spaces.Box) or not np.all(np.isfinite(box.high)):
             raise TypeError("ResidualSMC needs a finite Box action space")
         m = box.shape[0]
-        self.scale = np.broadcast_to(np.asarray(scale, dtype=np.float64), (m,)).copy()
+        scale = np.atleast_1d(np.asarray(scale, dtype=np.float64))
+        if scale.size not in (1, m) and m % scale.size == 0:
+            scale = np.tile(scale, m // scale.size)  # a per-vessel scale, tiled over the followers
+        self.scale = np.broadcast_to(scale, (m,)).copy()
         if not np.all(np.isfinite(self.scale)) or np.any(self.scale < 0):
             raise ValueError(f"ResidualSMC: scale must be finite and >= 0, got {scale!r}")
         if int(agent_period) != agent_period or agent_period < 1:
