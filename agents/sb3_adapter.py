@@ -33,4 +33,13 @@ class SB3Predictor:
                     self.policy.reset()
             elif es.any():
                 self.policy.reset(np.flatnonzero(es))
-        return self.policy.act(observation), state
+        obs = np.asarray(observation, dtype=np.float64)
+        if getattr(self.policy, "num_envs", None) is None and obs.ndim == 2:
+            # an SB3 VecEnv of one env hands a batch of one: act on it and keep the batch axis
+            if obs.shape[0] != 1:
+                raise ValueError(
+                    f"SB3Predictor: a single-env policy got a batch of {obs.shape[0]} observations; "
+                    "build it with agents.make_policy(name, vector_env) for batches"
+                )
+            return self.policy.act(obs[0])[None, :], state
+        return self.policy.act(obs), state
