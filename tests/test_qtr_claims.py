@@ -189,7 +189,7 @@ def test_T6_sdot_finite_difference(beta, lam0, lamd0, lamdd):
 def test_T6_scheme2_surface_derivative():
     """Scheme 2: the equivalent term cancels the lambdadot part of sdot (spec 6.3)."""
     g = FNTSMESOGains()
-    lam0, lamd0, lamdd = -0.05, 0.02, 0.0
+    lam0, lamd0 = -0.05, 0.02  # lamdd = 0
     hstep = 1e-6
 
     def s_at(t):

@@ -95,7 +95,7 @@ def test_delta_m_and_entries():
     m = NOM.model
     # torque entry = rhs with u + Delta M; acceleration entry adds Delta M to the rate rows
     a = qd.rhs(t, x, u, m, 1.0, 0.0)
-    b = qd.rhs(t, x, tuple(ui + di for ui, di in zip(u, d)), m, 0.0, 0.0)
+    b = qd.rhs(t, x, tuple(ui + di for ui, di in zip(u, d, strict=True)), m, 0.0, 0.0)
     assert a == pytest.approx(b, rel=1e-14)
     c = qd.rhs(t, x, u, m, 0.0, 1.0)
     z = qd.rhs(t, x, u, m, 0.0, 0.0)

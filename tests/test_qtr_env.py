@@ -105,7 +105,7 @@ def test_filtered_noise_std():
     env = make(scenario="qtr_step", disturbance_scale=0.0, inertia_scale=1.0)
     obs, info = env.reset(seed=0)
     r = []
-    for k in range(8000):
+    for _ in range(8000):
         obs, _, _, _, info = env.step(np.zeros(3))  # at rest: the true angle stays 0
         r.append(obs[:3])
     assert np.all(np.array(env.unwrapped._x) == 0.0)
@@ -212,7 +212,7 @@ def test_bad_actions(action):
 def test_termination_at_90_deg():
     env = make(scenario="qtr_step_clean")
     env.reset(seed=0)
-    for k in range(5000):
+    for _ in range(5000):
         _, _, term, trunc, info = env.step(np.array([50.0, 0.0, 0.0]))
         if term:
             break
@@ -350,7 +350,7 @@ def test_eso_component_tracks_constant_disturbance():
     eso = ESO(ESOGains(), dt)
     x, v, sigma = 0.0, 0.0, 0.7
     xh, vh, zh = 0.0, 0.0, 0.0
-    for k in range(3000):
+    for _ in range(3000):
         b = -2.0 * x - 1.0 * v  # a known stabilising feedback as the "known part"
         xh, vh, zh = eso.step(xh, vh, zh, x, b)
         a = b + sigma

@@ -51,5 +51,6 @@ class FNTSMESO(QTRPolicy):
 
     def channel(self, lam, lamd, xp):
         ial, q, ibe, p, bp, tmp, qal, qm1, e1, e2 = self._c
-        s = lam + ial * sig(lam, q, xp) + ibe * sig(lamd, p, xp)
-        return bp * sig(lamd, tmp, xp) * (1.0 + qal * xp.abs(lam) ** qm1) + e1 * xp.sign(s) + e2 * s, s
+        a, sd, ad = xp.abs(lam), xp.sign(lamd), xp.abs(lamd)  # sig(lamd, .) = sd * ad**(.)
+        s = lam + ial * xp.sign(lam) * a**q + ibe * sd * ad**p
+        return bp * sd * ad**tmp * (1.0 + qal * a**qm1) + e1 * xp.sign(s) + e2 * s, s

@@ -83,10 +83,11 @@ class LFNTSMESO(QTRPolicy):
         a = xp.abs(lam)
         A = 1.0 + a
         Lam = xp.log1p(a)
-        sg = xp.sign(lam)
         Ap = A**p
         Lq = Lam**q
-        s = Ap * sg * (Lam + ial * Lq) + ibe * sig(lamd, p, xp)
-        br = A**pm1 * (1.0 + p * Lam + pal * Lq + qal * Lam**qm1)
-        fac = 1.0 + (xp.abs(lamd) if rdot else a)
-        return bp * sig(lamd, tmp, xp) * br + fac * (e1 * s + e2 * sig(s, mn, xp)), s
+        # sig(lamd, p) and sig(lamd, 2 - p) share sign and |.| (same values as backend.sig)
+        sd, ad = xp.sign(lamd), xp.abs(lamd)
+        s = Ap * xp.sign(lam) * (Lam + ial * Lq) + ibe * sd * ad**p
+        br = (Ap / A) * (1.0 + p * Lam + pal * Lq + qal * Lam**qm1)
+        fac = 1.0 + (ad if rdot else a)
+        return bp * sd * ad**tmp * br + fac * (e1 * s + e2 * sig(s, mn, xp)), s
