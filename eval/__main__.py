@@ -1,0 +1,6 @@
+"""``python -m eval leaderboard ...``"""
+
+from eval.cli import main
+
+if __name__ == "__main__":
+    raise SystemExit(main())

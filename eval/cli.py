@@ -1,0 +1,126 @@
+"""Thin CLI: ``smc-eval leaderboard [options]`` parses a dataclass of arguments and calls
+:func:`eval.leaderboard.run_leaderboard`, then prints the ranking tables (rich)."""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import signal
+import sys
+from dataclasses import dataclass, field
+
+
+@dataclass
+class LeaderboardArgs:
+    envs: list[str] = field(default_factory=list)
+    """Env ids or plant names to evaluate (default: every env that can be made)."""
+    episodes: int | None = None
+    """Episodes (seeds) per stochastic scenario; deterministic scenarios always run once
+    (default: each protocol's own count)."""
+    suite: str = "all"
+    """Which scenarios: "paper" (the spec's paper scenarios), "heldout" (randomised, held-out
+    seeds 100000+i) or "all"."""
+    policy: list[str] = field(default_factory=list)
+    """User checkpoints NAME=PATH[:ENV_ID] (SB3 zip, loaded without running code; ENV_ID may be
+    a ...Residual-v0 id; more settings from a plain-JSON sidecar <zip>.json)."""
+    out: str = "results/leaderboard"
+    """Output directory (leaderboard.md/.csv/.json, plots/, cache/)."""
+    quick: bool = False
+    """Smoke run: every env and entry, one seed per scenario, shortened horizons (< 1 min)."""
+    workers: int | None = None
+    """Worker processes (default: the number of CPUs); the numbers do not depend on it."""
+    resume: bool = False
+    """Reuse episodes already in <out>/cache and compute only what is missing."""
+    no_plots: bool = False
+    """Skip the PNG figures."""
+
+
+def _field_docs(cls) -> dict[str, str]:
+    """Docstrings written under each dataclass field (read from the source)."""
+    import ast
+    import inspect
+    import textwrap
+
+    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
+    body = tree.body[0].body
+    docs = {}
+    for a, b in zip(body, body[1:]):
+        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(getattr(b, "value", None), ast.Constant):
+            docs[a.target.id] = " ".join(str(b.value.value).split())
+    return docs
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="smc-eval", description="smc-gym evaluation")
+    sub = p.add_subparsers(dest="command", required=True)
+    lb = sub.add_parser("leaderboard", help="evaluate every entry on every env and write the leaderboard")
+    docs = _field_docs(LeaderboardArgs)
+    for f in dataclasses.fields(LeaderboardArgs):
+        flag = "--" + f.name.replace("_", "-")
+        h = docs.get(f.name, "")
+        if f.type in ("bool", bool):
+            lb.add_argument(flag, action="store_true", help=h)
+        elif f.name in ("envs",):
+            lb.add_argument(flag, nargs="+", default=[], help=h)
+        elif f.name == "policy":
+            lb.add_argument(flag, action="append", default=[], metavar="NAME=PATH[:ENV_ID]", help=h)
+        elif f.name in ("episodes", "workers"):
+            lb.add_argument(flag, type=int, default=None, help=h)
+        elif f.name == "suite":
+            lb.add_argument(flag, choices=("paper", "heldout", "all"), default=f.default, help=h)
+        else:
+            lb.add_argument(flag, default=f.default, help=h + f" (default: {f.default})")
+    return p
+
+
+def print_tables(result, console=None) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    from rich.markup import escape
+
+    from eval.report import _md, short_names
+
+    con = console or Console(width=None if sys.stdout.isatty() else 160)
+    for env_id, e in result.envs.items():
+        if e["status"] != "ok":
+            con.print(f"[yellow]{env_id}: {e['status']}[/yellow]")
+            continue
+        for suite, s in e["suites"].items():
+            title = f"{env_id} - {suite} ({s['suite_version']}) - score = {e['primary']} [{e['primary_unit']}], lower is better"
+            tab = Table(title=escape(title))
+            for c in ("rank", "entry", "score") + tuple(short_names(list(s["scenarios"]))) + ("success", "status"):
+                tab.add_column(escape(c), overflow="fold")
+            for r in s["ranking"]:
+                rk = "-" if r["rank"] is None else (f"{r['rank']}=" if r["tie"] else str(r["rank"]))
+                tab.add_row(rk, escape(r["entry"]), _md(r["score"]), *[_md(r["per_scenario"].get(n)) for n in s["scenarios"]],
+                            f"{r['n_success']}/{r['n_episodes']}", escape(r["status"][:160]))
+            con.print(tab)
+    h = result.header
+    con.print(f"{result.n_tasks} episodes ({result.n_cached} from cache) in {h['wall_time_s']:.1f} s; "
+              f"files in {result.out}/ (leaderboard.md, .csv, .json, plots/)")
+
+
+def _sigterm(signum, frame):  # a terminated run exits like Ctrl-C: old results stay intact
+    raise KeyboardInterrupt
+
+
+def main(argv: list[str] | None = None) -> int:
+    ns = build_parser().parse_args(argv)
+    args = LeaderboardArgs(**{f.name: getattr(ns, f.name) for f in dataclasses.fields(LeaderboardArgs)})
+    from eval.leaderboard import LeaderboardConfig, run_leaderboard
+
+    cfg = LeaderboardConfig(envs=args.envs or None, episodes=args.episodes, suite=args.suite, policies=args.policy,
+                            out=args.out, quick=args.quick, workers=args.workers, resume=args.resume,
+                            plots=not args.no_plots)
+    signal.signal(signal.SIGTERM, _sigterm)
+    try:
+        result = run_leaderboard(cfg, progress=True)
+    except KeyboardInterrupt:
+        print("interrupted: previous result files left intact; rerun with --resume", file=sys.stderr)
+        return 130
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"smc-eval: error: {exc}", file=sys.stderr)
+        return 2
+    print_tables(result)
+    return 0

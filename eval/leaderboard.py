@@ -1,0 +1,469 @@
+"""Leaderboard orchestration: entries x scenarios x seeds, a process pool, a cache, ranking.
+
+``run_leaderboard(LeaderboardConfig(...))`` plans every episode (:class:`EpisodeTask`),
+reuses finished ones from ``<out>/cache/<key>.json`` when ``resume`` is set, runs the rest in
+a ``ProcessPoolExecutor`` (spawn context, one torch thread per worker) or in-process for one
+worker, writes each finished episode to the cache atomically, then aggregates the results
+SORTED BY KEY (so the numbers do not depend on the number of workers or on completion
+order) and writes the reports (:mod:`eval.report`, :mod:`eval.plots`). The result files are
+replaced atomically only at the very end: an interrupted run leaves the previous ones intact.
+
+Ranking (per env and suite): the suite score is the mean over the suite's scenarios of the
+per-scenario mean of the primary metric (each scenario weighs the same). Entries are
+ordered by (success rate, descending; score, ascending); equal keys share a rank (a tie:
+"1, 1, 3") and are marked. An entry with any episode that raised (or gave a NaN metric) is
+not ranked: its row says ``failed`` with the first error message, its other numbers are over
+the episodes that completed.
+"""
+
+from __future__ import annotations
+
+import concurrent.futures as cf
+import hashlib
+import json
+import math
+import multiprocessing as mp
+import os
+import subprocess
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from eval import atomic
+from eval.episodes import GENERIC_METRICS, PAPER_METRICS, EpisodeTask, metric_units, run_episode
+from eval.protocol import PROTOCOLS, SUITES, EnvProtocol, suite_seeds
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+
+
+@dataclass
+class LeaderboardConfig:
+    envs: list[str] | None = None  # env ids (or plant names); None: every importable env
+    episodes: int | None = None  # seeds per stochastic scenario; None: the protocol's default
+    suite: str = "all"  # "paper", "heldout" or "all"
+    policies: list[str] = field(default_factory=list)  # NAME=PATH[:ENV_ID]
+    out: str = "results/leaderboard"
+    quick: bool = False
+    workers: int | None = None
+    resume: bool = False
+    plots: bool = True
+
+
+# ----------------------------------------------------------------------- code identity
+def _git(*args: str) -> str | None:
+    try:
+        r = subprocess.run(["git", *args], cwd=REPO_ROOT, capture_output=True, timeout=20, check=False)
+    except (OSError, subprocess.SubprocessError):
+        return None
+    return r.stdout.decode("utf-8", "replace") if r.returncode == 0 else None
+
+
+def code_fingerprint() -> dict:
+    """Package version, git commit ("unknown" outside git) and a hash of uncommitted changes
+    to tracked files (so a cache never serves results of different code as current)."""
+    import smc_gym
+
+    head = _git("rev-parse", "HEAD")
+    commit = head.strip() if head else "unknown"
+    diff = _git("diff", "HEAD", "--", "smc_gym", "agents", "eval") if head else None
+    dirty = hashlib.sha256(diff.encode()).hexdigest()[:16] if diff else ""
+    return {"version": smc_gym.__version__, "commit": commit, "tree": dirty}
+
+
+# ------------------------------------------------------------------------------ planning
+@dataclass
+class EnvPlan:
+    proto: EnvProtocol
+    status: str  # "ok" or the error that made the env unavailable
+    entries: list[str]
+    entry_sources: dict[str, dict]
+    scenarios: dict[str, list[str]]  # suite -> scenario names (that exist)
+    missing_scenarios: dict[str, list[str]]
+    scenario_versions: dict[str, str]
+    seeds: dict[tuple[str, str], list[int]]  # (suite, scenario) -> seeds
+    duration: float | None
+    stochastic: dict[str, bool]
+
+
+def _select_envs(envs: list[str] | None) -> list[EnvProtocol]:
+    if not envs:
+        return list(PROTOCOLS.values())
+    out = []
+    by_plant = {p.plant: p for p in PROTOCOLS.values()}
+    for e in envs:
+        if e in PROTOCOLS:
+            out.append(PROTOCOLS[e])
+        elif e in by_plant:
+            out.append(by_plant[e])
+        else:
+            raise ValueError(f"unknown env {e!r}; valid: {list(PROTOCOLS)} or plants {list(by_plant)}")
+    return out
+
+
+def _probe_env(proto: EnvProtocol, scenario: str) -> tuple[bool, str]:
+    """(stochastic?, error) for a scenario: builds the env once (cheap) to read noise_dim."""
+    import gymnasium as gym
+
+    from smc_gym.scenarios import get_scenario
+
+    sc = get_scenario(scenario, proto.plant)
+    env = gym.make(proto.env_id, scenario=scenario, disable_env_checker=True)
+    try:
+        noisy = int(getattr(env.unwrapped, "noise_dim", 0) or 0) > 0
+    finally:
+        env.close()
+    return bool(sc.random or noisy), ""
+
+
+def plan_env(proto: EnvProtocol, cfg: LeaderboardConfig, user_entries: list) -> EnvPlan:
+    suites = SUITES if cfg.suite == "all" else (cfg.suite,)
+    plan = EnvPlan(proto, "ok", [], {}, {}, {}, {}, {}, proto.quick_duration if cfg.quick else None, {})
+    try:
+        import agents
+        from smc_gym.scenarios import get_scenario, list_scenarios
+
+        known = set(list_scenarios(proto.plant))
+        for suite in suites:
+            have = [s for s in proto.scenarios(suite) if s in known]
+            plan.scenarios[suite] = have
+            plan.missing_scenarios[suite] = [s for s in proto.scenarios(suite) if s not in known]
+            for s in have:
+                plan.scenario_versions[s] = str(get_scenario(s, proto.plant).version)
+                plan.stochastic[s], _ = _probe_env(proto, s)
+                if cfg.quick:
+                    n = 1
+                elif cfg.episodes is not None:
+                    n = cfg.episodes
+                else:
+                    n = proto.default_episodes(suite)
+                plan.seeds[(suite, s)] = suite_seeds(proto.env_id, suite, n if plan.stochastic[s] else 1)
+        if not any(plan.scenarios.values()):
+            raise RuntimeError(f"none of the protocol's scenarios exist yet ({list(proto.paper + proto.heldout)})")
+        for name in agents.list_policies(proto.plant):
+            plan.entries.append(name)
+            plan.entry_sources[name] = {"kind": "registry"}
+        for ue in user_entries:
+            if ue.spec.env_id == proto.env_id:
+                if ue.name in plan.entry_sources:
+                    raise ValueError(f"--policy {ue.name}: the name is already a registered policy; choose another")
+                plan.entries.append(ue.name)
+                plan.entry_sources[ue.name] = ue.source()
+    except Exception as exc:  # noqa: BLE001 - an env that is not importable is reported, not fatal
+        plan.status = f"unavailable: {type(exc).__name__}: {' '.join(str(exc).split())[:300]}"
+    return plan
+
+
+def plan_tasks(plans: list[EnvPlan], fingerprint: dict) -> list[EpisodeTask]:
+    tasks = []
+    for plan in plans:
+        if plan.status != "ok":
+            continue
+        p = plan.proto
+        for suite, scens in plan.scenarios.items():
+            for s in scens:
+                for entry in plan.entries:
+                    for j, seed in enumerate(plan.seeds[(suite, s)]):
+                        tasks.append(EpisodeTask(
+                            env_id=p.env_id, suite=suite, suite_version=p.suite_version(suite), scenario=s,
+                            scenario_version=plan.scenario_versions[s], entry=entry, seed=seed,
+                            duration=plan.duration, source=plan.entry_sources[entry], fingerprint=fingerprint,
+                            record=(suite == "paper" and s == p.plot_scenario and j == 0),
+                        ))
+    return sorted(tasks, key=lambda t: t.sort_key)
+
+
+# ------------------------------------------------------------------------------ running
+def worker_init() -> None:
+    """Per worker (and for the in-process run): one thread, Agg backend, quiet warnings."""
+    import warnings
+
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    os.environ.setdefault("MKL_NUM_THREADS", "1")
+    os.environ.setdefault("MPLBACKEND", "Agg")
+    warnings.filterwarnings("ignore")
+    try:
+        import torch
+
+        torch.set_num_threads(1)
+    except ImportError:  # pragma: no cover - torch is a dependency
+        pass
+
+
+def _cost(task: EpisodeTask) -> float:
+    from smc_gym.scenarios import get_scenario
+
+    p = PROTOCOLS[task.env_id]
+    dur = task.duration or get_scenario(task.scenario, p.plant).duration
+    rate = {"cartpole": 100.0, "usv": 100.0}.get(p.plant, 1000.0)
+    return dur * rate
+
+
+def cache_dir(out: str | os.PathLike) -> Path:
+    return Path(out) / "cache"
+
+
+def load_cached(out: str | os.PathLike, task: EpisodeTask) -> dict | None:
+    f = cache_dir(out) / f"{task.key()}.json"
+    try:
+        with open(f, encoding="utf-8") as fh:
+            res = json.load(fh)
+    except (OSError, json.JSONDecodeError):
+        return None
+    if res.get("key") != task.key() or res.get("status") != "ok":
+        return None  # errors are recomputed on resume (they may have been transient)
+    return res
+
+
+def _jsonable(obj: Any) -> Any:
+    if isinstance(obj, float):
+        if math.isfinite(obj):
+            return obj
+        return "nan" if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
+    if isinstance(obj, dict):
+        return {k: _jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_jsonable(v) for v in obj]
+    return obj
+
+
+def _unjson(v: Any) -> Any:
+    if isinstance(v, str) and v in ("nan", "inf", "-inf"):
+        return float(v)
+    return v
+
+
+def store(out: str | os.PathLike, res: dict) -> None:
+    r = {k: v for k, v in res.items() if k != "wall_s"}
+    atomic.write_json(cache_dir(out) / f"{res['key']}.json", _jsonable(r))
+
+
+def execute(
+    tasks: list[EpisodeTask],
+    out: str | os.PathLike,
+    workers: int,
+    resume: bool,
+    on_result: Callable[[dict, bool], None] | None = None,
+) -> dict[str, dict]:
+    """Run (or reuse) every task; returns results by key. ``on_result(res, cached)`` per episode."""
+    results: dict[str, dict] = {}
+    todo = []
+    for t in tasks:
+        res = load_cached(out, t) if resume else None
+        if res is not None:
+            res["metrics"] = {k: _unjson(v) for k, v in res["metrics"].items()}
+            results[t.key()] = res
+            if on_result:
+                on_result(res, True)
+        else:
+            todo.append(t)
+    todo.sort(key=lambda t: (-_cost(t), t.sort_key))  # longest first: better load balance
+    if workers <= 1 or len(todo) <= 1:
+        worker_init()
+        for t in todo:
+            res = run_episode(t)
+            store(out, res)
+            results[res["key"]] = res
+            if on_result:
+                on_result(res, False)
+        return results
+    ctx = mp.get_context("spawn")
+    with cf.ProcessPoolExecutor(max_workers=workers, mp_context=ctx, initializer=worker_init) as pool:
+        futs = {pool.submit(run_episode, t): t for t in todo}
+        try:
+            for fut in cf.as_completed(futs):
+                t = futs[fut]
+                try:
+                    res = fut.result()
+                except Exception as exc:  # noqa: BLE001 - a crashed worker is that episode's failure
+                    res = {"key": t.key(), "task": t.__dict__ | {"source": t.source}, "status": "error",
+                           "error": f"worker crashed: {type(exc).__name__}: {exc}"[:400], "metrics": {}, "trace": None}
+                store(out, res)
+                results[res["key"]] = res
+                if on_result:
+                    on_result(res, False)
+        except BaseException:
+            pool.shutdown(wait=False, cancel_futures=True)
+            raise
+    return results
+
+
+# --------------------------------------------------------------------------- aggregation
+def _stats(vals: list[float]) -> dict:
+    a = np.asarray(vals, dtype=np.float64)
+    if a.size == 0:
+        return {"mean": None, "std": None, "min": None, "max": None, "n": 0}
+    with np.errstate(invalid="ignore"):
+        std = float(np.std(a)) if np.all(np.isfinite(a)) else (0.0 if np.all(a == a[0]) else math.nan)
+        return {"mean": float(np.mean(a)), "std": std, "min": float(np.min(a)), "max": float(np.max(a)), "n": int(a.size)}
+
+
+def metric_names(proto: EnvProtocol) -> list[str]:
+    names = [proto.primary] + [m for m in GENERIC_METRICS if m != proto.primary]
+    names += [n for n, _, _ in PAPER_METRICS.get(proto.plant, ())]
+    return names
+
+
+def aggregate(plans: list[EnvPlan], tasks: list[EpisodeTask], results: dict[str, dict]) -> dict:
+    """The leaderboard as plain data (see :mod:`eval.report` for its layout)."""
+    by_key = {t.key(): t for t in tasks}
+    envs: dict[str, Any] = {}
+    for plan in plans:
+        p = plan.proto
+        env_out: dict[str, Any] = {
+            "env_id": p.env_id, "plant": p.plant, "title": p.title, "status": plan.status,
+            "primary": p.primary, "primary_definition": p.primary_definition, "primary_unit": p.primary_unit,
+            "units": metric_units(p), "metrics": metric_names(p), "entries": list(plan.entries), "suites": {},
+            "traces": {},
+        }
+        envs[p.env_id] = env_out
+        if plan.status != "ok":
+            continue
+        for suite, scens in plan.scenarios.items():
+            s_out: dict[str, Any] = {
+                "suite_version": p.suite_version(suite), "missing_scenarios": plan.missing_scenarios[suite],
+                "scenarios": {}, "ranking": [],
+            }
+            env_out["suites"][suite] = s_out
+            for s in scens:
+                sc_out = {"version": plan.scenario_versions[s], "seeds": plan.seeds[(suite, s)],
+                          "stochastic": plan.stochastic[s], "entries": {}}
+                s_out["scenarios"][s] = sc_out
+                for entry in plan.entries:
+                    eps = []
+                    for t in sorted((t for t in tasks if t.env_id == p.env_id and t.suite == suite
+                                     and t.scenario == s and t.entry == entry), key=lambda t: t.seed):
+                        r = results.get(t.key())
+                        if r is None:
+                            r = {"status": "error", "error": "not run (interrupted)", "metrics": {}}
+                        eps.append({"seed": t.seed, "status": r["status"], "error": r.get("error", ""),
+                                    "metrics": r.get("metrics", {})})
+                        if r.get("trace") is not None:
+                            env_out["traces"][entry] = {"scenario": s, "seed": t.seed, **r["trace"]}
+                    ok = [e for e in eps if e["status"] == "ok"]
+                    stats = {m: _stats([e["metrics"][m] for e in ok if e["metrics"].get(m) is not None])
+                             for m in metric_names(p)}
+                    errors = [e["error"] for e in eps if e["status"] != "ok"]
+                    sc_out["entries"][entry] = {
+                        "n_episodes": len(eps), "n_ok": len(ok), "n_errors": len(errors),
+                        "n_success": int(sum(e["metrics"].get("success", 0.0) for e in ok)),
+                        "error": errors[0] if errors else "", "stats": stats, "episodes": eps,
+                    }
+            s_out["ranking"] = rank(p, s_out, plan.entries)
+    _ = by_key
+    return envs
+
+
+def rank(p: EnvProtocol, s_out: dict, entries: list[str]) -> list[dict]:
+    rows = []
+    for entry in entries:
+        per = {s: sc["entries"][entry] for s, sc in s_out["scenarios"].items()}
+        n_ep = sum(v["n_episodes"] for v in per.values())
+        n_err = sum(v["n_errors"] for v in per.values())
+        n_succ = sum(v["n_success"] for v in per.values())
+        means = [v["stats"][p.primary]["mean"] for v in per.values()]
+        score = float(np.mean(means)) if means and all(m is not None for m in means) else None
+        err = next((v["error"] for v in per.values() if v["error"]), "")
+        rows.append({"entry": entry, "score": score, "n_episodes": n_ep, "n_errors": n_err, "n_success": n_succ,
+                     "success_rate": (n_succ / n_ep) if n_ep else 0.0, "error": err,
+                     "per_scenario": {s: v["stats"][p.primary]["mean"] for s, v in per.items()}})
+    ok = [r for r in rows if r["n_errors"] == 0 and r["score"] is not None and not math.isnan(r["score"])]
+    bad = [r for r in rows if r not in ok]
+    ok.sort(key=lambda r: (-r["success_rate"], r["score"], r["entry"]))
+    prev, prev_rank = None, 0
+    for i, r in enumerate(ok):
+        k = (r["success_rate"], r["score"])
+        r["rank"] = prev_rank if k == prev else i + 1
+        prev, prev_rank = k, r["rank"]
+    for r in ok:
+        r["tie"] = sum(1 for q in ok if q["rank"] == r["rank"]) > 1
+        if r["error"] == "" and r["n_success"] < r["n_episodes"]:
+            r["status"] = f"unsuccessful in {r['n_episodes'] - r['n_success']}/{r['n_episodes']} episodes (terminated or diverged)"
+        else:
+            r["status"] = "ok"
+    bad.sort(key=lambda r: r["entry"])
+    for r in bad:
+        r["rank"] = None
+        r["tie"] = False
+        r["status"] = f"failed ({r['n_errors']}/{r['n_episodes']} episodes): {r['error'] or 'no score'}"
+    return ok + bad
+
+
+# ------------------------------------------------------------------------------- driver
+@dataclass
+class LeaderboardResult:
+    header: dict
+    envs: dict
+    out: Path
+    n_tasks: int
+    n_cached: int
+    wall_s: float
+
+
+def default_workers() -> int:
+    return max(1, min(os.cpu_count() or 1, 8))
+
+
+def run_leaderboard(cfg: LeaderboardConfig, progress: bool = True) -> LeaderboardResult:
+    """Plan, run (or resume), aggregate and write the leaderboard; see the module docstring."""
+    import datetime
+
+    import smc_gym  # noqa: F401 - registers ids
+    from eval import report
+    from eval.checkpoints import resolve_user_entry
+
+    t0 = time.perf_counter()
+    if cfg.suite not in ("paper", "heldout", "all"):
+        raise ValueError(f"suite must be 'paper', 'heldout' or 'all', got {cfg.suite!r}")
+    out = Path(cfg.out)
+    users = [resolve_user_entry(a) for a in cfg.policies]
+    fp = code_fingerprint()
+    plans = [plan_env(p, cfg, users) for p in _select_envs(cfg.envs)]
+    for ue in users:
+        if not any(pl.proto.env_id == ue.spec.env_id for pl in plans):
+            raise ValueError(f"--policy {ue.name}: its env {ue.spec.env_id} is not among the evaluated envs")
+    tasks = plan_tasks(plans, fp)
+    workers = cfg.workers or default_workers()
+    n_cached = 0
+
+    bar = None
+    if progress:
+        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+
+        bar = Progress(TextColumn("[bold]leaderboard"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
+                       TextColumn("{task.description}"), transient=False)
+    try:
+        if bar is not None:
+            bar.start()
+            tid = bar.add_task("", total=len(tasks))
+
+        def on_result(res: dict, cached: bool) -> None:
+            nonlocal n_cached
+            n_cached += int(cached)
+            if bar is not None:
+                t = res["task"]
+                bar.update(tid, advance=1, description=f"{t['entry']} {t['scenario']} {t['seed']}")
+
+        results = execute(tasks, out, workers, cfg.resume, on_result)
+    finally:
+        if bar is not None:
+            bar.stop()
+    envs = aggregate(plans, tasks, results)
+    wall = time.perf_counter() - t0
+    header = {
+        "package_version": fp["version"],
+        "commit": fp["commit"],
+        "uncommitted_changes": fp["tree"] or "none",
+        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC"),
+        "wall_time_s": None,  # filled by the report writer
+        "suite": cfg.suite,
+        "quick": cfg.quick,
+        "episodes_arg": cfg.episodes,
+        "n_episodes": len(tasks),
+    }
+    report.write_all(out, header, envs, plots=cfg.plots, wall_start=t0)
+    header["wall_time_s"] = round(time.perf_counter() - t0, 1)
+    return LeaderboardResult(header, envs, out, len(tasks), n_cached, wall)
