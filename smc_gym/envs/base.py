@@ -118,6 +118,8 @@ class SMCEnv(gym.Env):
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float64)
         self._n_state = len(self.state_names)
         self._bounds = self.state_bounds
+        # |x_i| above this ends the episode as diverged (1e300 where no bound is documented)
+        self._bound_list = tuple(self.state_bounds) if self.state_bounds else (1e300,) * len(self.state_names)
         self._m = high.shape[0]
         self._k = 0
         self._t = 0.0
@@ -221,32 +223,30 @@ class SMCEnv(gym.Env):
         x_new = rk4(self._f, t0, self._x, u, self.dt, self.substeps)
         self._k += 1
         t1 = self._k * self.dt
-        reason = None
-        if not all(map(math.isfinite, x_new)):
-            reason = "non_finite"
-        elif self._bounds is not None and any(abs(v) > b for v, b in zip(x_new, self._bounds)):
-            reason = "state_bounds"
-        if reason is not None:
-            # keep the last finite state and observation; the episode ends here
-            self._u_applied = u
-            info = self._info(control=u, t=t1)
-            info["diverged"] = True
-            info["termination"] = reason
-            return self._last_obs.copy(), 0.0, True, False, info
+        # one pass: a NaN fails every comparison, so this also catches non-finite states
+        for v, b in zip(x_new, self._bound_list):
+            if not -b <= v <= b:
+                reason = "state_bounds" if all(map(math.isfinite, x_new)) else "non_finite"
+                # keep the last finite state and observation; the episode ends here
+                info = self._info(control=u, t=t1)
+                info["diverged"] = True
+                info["termination"] = reason
+                return self._last_obs.copy(), 0.0, True, False, info
         u_prev = self._u
         self._x = x_new
         self._t = t1
         self._u = u
         self._aux = self._update_aux(aux, x_new, u, self._ep, self._noise(), SCALAR)
         self._ref = self._ref_obj(t1, SCALAR)
-        obs = self._make_obs()
+        comps = self._observe(t1, x_new, self._aux, u, self._ref, self._ep, SCALAR)
         reward = float(self._reward(t1, x_new, u, u_prev, self._ref, self._ep, SCALAR))
         terminated = bool(self._termination(x_new, self._ref, SCALAR))
-        if not (np.isfinite(obs).all() and math.isfinite(reward)):
+        if not (all(map(math.isfinite, comps)) and math.isfinite(reward)):
             info = self._info()
             info["diverged"] = True
             info["termination"] = "non_finite"
             return self._last_obs.copy(), 0.0, True, False, info
+        obs = np.array(comps, dtype=np.float64)
         self._last_obs = obs
         truncated = self._k >= self.max_steps and not terminated
         info = self._info()
