@@ -24,6 +24,7 @@ one entry per follower and/or per env of a batch); vectors are lists of 3 compon
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 from smc_gym.backend import SCALAR
@@ -51,6 +52,18 @@ class USVParams:
     def det(self) -> float:
         """Determinant of the sway-yaw block of M (kg^2 m^2)."""
         return self.m22 * self.m33 - self.m23 * self.m32
+
+    # derived once per instance (cached: the rhs reads them 40 times per control step)
+    @functools.cached_property
+    def minv_block(self) -> tuple[float, float, float, float]:
+        """Inverse of the sway-yaw block [[m22, m23], [m32, m33]] of M, row-major (1/kg, 1/(kg m), 1/(kg m^2))."""
+        d = self.det
+        return (self.m33 / d, -self.m23 / d, -self.m32 / d, self.m22 / d)
+
+    @functools.cached_property
+    def m_avg(self) -> float:
+        """(m23 + m32) / 2 (kg m), the coupling term of c13."""
+        return 0.5 * (self.m23 + self.m32)
 
 
 def deltad_mode_code(mode: str) -> int:
@@ -102,9 +115,10 @@ def rhs(t, x, tau, p: USVParams, ds: float = 1.0, dmode: int = 1, xp=SCALAR, tp=
     w0 = ds * (100.0 + 50.0 * tp.sin(0.02 * t) * tp.cos(t))
     w1 = ds * (200.0 + 50.0 * tp.sin(0.03 * t) * tp.cos(0.8 * t))
     w2 = ds * (50.0 * tp.cos(0.01 * t))
-    f0 = tau[0] + w0 + (p.m22 * v + 0.5 * (p.m23 + p.m32) * r) * r - p.d11 * u
-    f1 = tau[1] + w1 - p.m11 * u * r - p.d22 * v - p.d23 * r
-    f2 = tau[2] + w2 - (p.m22 * v + 0.5 * (p.m23 + p.m32) * r) * u + p.m11 * u * v - p.d32 * v - p.d33 * r
+    m11, k = p.m11, p.m22 * v + p.m_avg * r  # -c13 = m22 v + (m23 + m32) r / 2
+    f0 = tau[0] + w0 + k * r - p.d11 * u
+    f1 = tau[1] + w1 - m11 * u * r - p.d22 * v - p.d23 * r
+    f2 = tau[2] + w2 - k * u + m11 * u * v - p.d32 * v - p.d33 * r
     if dmode:
         v2 = v * v
         e0 = 20.0 - 0.3 * u * v2 + 0.4 * v2 * r
@@ -115,14 +129,14 @@ def rhs(t, x, tau, p: USVParams, ds: float = 1.0, dmode: int = 1, xp=SCALAR, tp=
         f0 = f0 - ds * e0
         f1 = f1 - ds * e1
         f2 = f2 - ds * e2
-    idet = 1.0 / p.det
+    i22, i23, i32, i33 = p.minv_block
     return (
         c * u - s * v,
         s * u + c * v,
         r,
-        f0 / p.m11,
-        (p.m33 * f1 - p.m23 * f2) * idet,
-        (p.m22 * f2 - p.m32 * f1) * idet,
+        f0 / m11,
+        i22 * f1 + i23 * f2,
+        i32 * f1 + i33 * f2,
     )
 
 
