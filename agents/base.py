@@ -13,11 +13,13 @@ control period (``env.dt``); never the true parameters or disturbances.
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
 from smc_gym.backend import ARRAY, SCALAR
+from smc_gym.errors import check_keys
 
 
 @runtime_checkable
@@ -42,9 +44,22 @@ class ComponentPolicy:
     """Base of scripted controllers; see the module docstring."""
 
     name: str = ""
+    gains_cls: type | None = None  # the frozen gains dataclass (paper values as defaults)
+    nominal_cls: type | None = None  # the nominal-model class this controller is written for
+
+    @classmethod
+    def build(cls, env: Any, **kwargs: Any):
+        """Registry factory: gains from keyword arguments; an unknown one is a TypeError naming it."""
+        allowed = [f.name for f in dataclasses.fields(cls.gains_cls)] if cls.gains_cls else []
+        check_keys(kwargs, allowed, f"make_policy({cls.name!r})")
+        return cls(env, cls.gains_cls(**kwargs) if cls.gains_cls else None)
 
     def __init__(self, env: Any, gains: Any = None) -> None:
         self.nominal, self.dt, self.num_envs, self._env = env_facts(env)
+        if self.nominal_cls is not None and not isinstance(self.nominal, self.nominal_cls):
+            raise TypeError(
+                f"{self.name} is written for a {self.nominal_cls.__name__} plant; this env's nominal model is {self.nominal!r}"
+            )
         self.gains = gains
         self.xp = SCALAR if self.num_envs is None else ARRAY
         self.action_space = env.single_action_space if self.num_envs is not None else env.action_space
