@@ -184,3 +184,15 @@ def test_gain_condition_eq14():
     np.testing.assert_allclose(bound(0.8), [3.125, 3.2625, 3.0421], atol=1e-3)
     assert np.all(k2 > bound(0.8))
     assert list(k2 > bound(0.5)) == [False, False, True]
+
+
+def test_pulse_torque_scalar_fast_path_equals_array_form():
+    rng = np.random.default_rng(6)
+    t0 = tuple(rng.uniform(0, 5, 7))
+    c0 = tuple(math.cos(math.pi * a) for a in t0)
+    s0 = tuple(math.sin(math.pi * a) for a in t0)
+    amps = [tuple(rng.uniform(-0.2, 0.2, 7)) for _ in range(3)]
+    ts = np.concatenate([rng.uniform(-1, 7, 500), np.array(t0), np.array(t0) + 1.0])
+    arr = hv.pulse_torque(ts, t0, c0, s0, *amps, 1.0, ARRAY)
+    for i, t in enumerate(ts):
+        np.testing.assert_allclose(hv.pulse_torque(float(t), t0, c0, s0, *amps), [a[i] for a in arr], rtol=0, atol=1e-15)

@@ -243,6 +243,17 @@ def pulse_torque(t, t0, c0, s0, a_roll, a_pitch, a_yaw, width=1.0, xp=SCALAR) ->
     cos of t serve every pulse; ``a_*`` are the signed pulse amplitudes per axis (N m).
     """
     w = math.pi / width
+    if xp is SCALAR:
+        # one env: t is a float, so the inactive pulses can be skipped (same values as below)
+        g1 = g2 = g3 = 0.0
+        S = None
+        for j in range(len(t0)):
+            if t0[j] <= t < t0[j] + width:
+                if S is None:
+                    S, C = math.sin(w * t), math.cos(w * t)
+                h = S * c0[j] - C * s0[j]
+                g1, g2, g3 = g1 + a_roll[j] * h, g2 + a_pitch[j] * h, g3 + a_yaw[j] * h
+        return [g1, g2, g3]
     S, C = xp.sin(w * t), xp.cos(w * t)
     g1 = g2 = g3 = 0.0 * t
     for j in range(len(t0)):

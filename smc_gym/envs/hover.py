@@ -231,6 +231,10 @@ class QuanserHoverEnv(SMCEnv):
         self._dJ = ma * l * l  # inertia of the added mass about y and z (kg m^2)
         self._magl = ma * p.g * l  # its gravity torque scale (N m)
         self._half = 0.5 * self.dt  # events switch on at the first t_k >= t_event - dt/2
+        self._torque_mode = c["action_mode"] == "torque"
+        self._t_off = None if c["motor_off_time"] is None else c["motor_off_time"] - self._half
+        self._t_mass = None if c["mass_time"] is None else c["mass_time"] - self._half
+        self._no_ext = not c["pushes"] and not any(c["gext_bias"])
         if self.cfg["push_window"][0] > self.cfg["push_window"][1]:
             raise ConfigError(f"{self.env_id}: push_window must be (a, b) with a <= b, got {self.cfg['push_window']}")
 
@@ -329,29 +333,28 @@ class QuanserHoverEnv(SMCEnv):
         the new applied voltages.
         """
         p = self._nominal
-        if self.cfg["action_mode"] == "torque":
+        if self._torque_mode:
             V = hv.allocate(self._T_cmd, u[0], u[1], u[2], p.l, p.Kf, p.Kt, p.yaw_sign)
         else:
             V = list(u)
         vl = self.voltage_limit
         if vl is not None:
-            clip = xp.clip
-            V = [clip(v, -vl, vl) for v in V]
-        toff = self.cfg["motor_off_time"]
-        if toff is not None:
+            lo, hi = xp.maximum, xp.minimum
+            V = [hi(lo(v, -vl), vl) for v in V]
+        if self._t_off is not None:
             i = self._failed
-            V[i] = V[i] * (1.0 - (t >= toff - self._half) * 1.0)
+            V[i] = V[i] * (1.0 - (t >= self._t_off) * 1.0)
         if self._lag is not None:
             k = self._lag
             V = [va + k * (vc - va) for va, vc in zip(aux[6:10], V)]
         _, tp, tt, ty = hv.body_torques(V[0], V[1], V[2], V[3], p.l, p.Kf, p.Kt, p.yaw_sign)
         out = PlantInput((tp, tt, ty))
-        out.mass_on = self._mass_on(t)
+        out.mass_on = 0.0 * t if self._t_mass is None else (t >= self._t_mass) * 1.0
         return out, aux[:6] + V
 
     def _mass_on(self, t):
-        tm = self.cfg["mass_time"]
-        return 0.0 * t if tm is None else (t >= tm - self._half) * 1.0
+        """1.0 when the added mass is attached during the step starting at t (else 0.0)."""
+        return 0.0 * t if self._t_mass is None else (t >= self._t_mass) * 1.0
 
     # -------------------------------------------------------------------------- sensors
     def _init_aux(self, x, ep, noise, xp):
@@ -378,13 +381,11 @@ class QuanserHoverEnv(SMCEnv):
     # ----------------------------------------------------------------------------- task
     def _reward(self, t, x, u, u_prev, ref, ep, xp):
         r = ref[0]
-        h = TORQUE_HIGH
-        cost = 0.0
-        for i in range(3):
-            e = (x[i] - r[i]) / E_SCALE
-            un = u[i] / h[i]
-            du = (u[i] - u_prev[i]) / h[i]
-            cost = cost + e * e + 0.01 * un * un + 0.1 * du * du
+        h0, h1, h2 = TORQUE_HIGH
+        e0, e1, e2 = (x[0] - r[0]) / E_SCALE, (x[1] - r[1]) / E_SCALE, (x[2] - r[2]) / E_SCALE
+        u0, u1, u2 = u[0] / h0, u[1] / h1, u[2] / h2
+        d0, d1, d2 = (u[0] - u_prev[0]) / h0, (u[1] - u_prev[1]) / h1, (u[2] - u_prev[2]) / h2
+        cost = e0 * e0 + e1 * e1 + e2 * e2 + 0.01 * (u0 * u0 + u1 * u1 + u2 * u2) + 0.1 * (d0 * d0 + d1 * d1 + d2 * d2)
         return -self.dt * cost
 
     def _termination(self, x, ref, xp):
@@ -392,17 +393,18 @@ class QuanserHoverEnv(SMCEnv):
 
     def _disturbance(self, t, x, u, ep, xp):
         """[Gamma_ext (3, N m, Euler coordinates), gravity torque of the added mass (3, N m, body)]."""
-        g = self._gext(t, ep, xp)
-        gt = hv.gravity_torque(x[0], x[1], self._mass_on(t) * self._magl, xp)
-        return g + gt
+        z = 0.0 * t
+        g = [z, z, z] if self._no_ext else self._gext(t, ep, xp)
+        if self._t_mass is None:
+            return g + [z, z, z]
+        return g + hv.gravity_torque(x[0], x[1], self._mass_on(t) * self._magl, xp)
 
     def _extra_info(self):
         t = self._t
-        toff = self.cfg["motor_off_time"]
         return {
             "voltage": np.array(self._aux[6:10], dtype=np.float64),
             "mass_attached": bool(self._mass_on(t)),
-            "motor_failed": bool(toff is not None and t >= toff - self._half),
+            "motor_failed": self._t_off is not None and t >= self._t_off,
             "inertia_scale": self._ep.inertia_scale,
             "disturbance_scale": self._ep.disturbance_scale,
         }

@@ -9,7 +9,13 @@ from __future__ import annotations
 
 import math
 
-from smc_gym.scenarios.base import ConstantReference, FixedState, Scenario, SineReference, UniformState
+from smc_gym.scenarios.base import (
+    ConstantReference,
+    FixedState,
+    Scenario,
+    SineReference,
+    UniformState,
+)
 
 DEFAULT = "hover_track"
 
