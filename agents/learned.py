@@ -1,0 +1,202 @@
+"""Learned policies shipped with smc-gym, loaded by stable names ("<plant>/residual", "<plant>/rl").
+
+Each shipped model is a folder ``agents/trained/<plant>_<kind>/`` with
+
+* ``policy.json``: plain-JSON description (algorithm, network, spaces, observation entries
+  kept, residual base/scale/agent period or the action rescaling, observation normalisation
+  statistics, sha256 of the weights, the run it came from);
+* ``policy.pth``: the SB3 policy's ``state_dict`` (tensors only), loaded with
+  ``torch.load(weights_only=True)`` into a freshly built SB3 policy: nothing is unpickled
+  but tensors, so a shipped file cannot run code;
+* ``run.json``, ``config.yml``: the training run's metadata and resolved config;
+* ``eval.json``: the evaluation metrics recorded at export (reproduced by the tests).
+
+Policies act on the PLAIN env's observation (``smc_gym/CartPole-v0``, ...):
+
+* ``residual``: runs its base SMC inside, exactly as :class:`smc_gym.wrappers.ResidualSMC`:
+  the base is called every control step, the agent every ``agent_period`` steps (its action
+  held in between), ``u = clip(u_base + scale * clip(a, -1, 1), low, high)``;
+* ``rl``: maps the observation to the physical action (``low + (a + 1)(high - low)/2``).
+
+Actions are deterministic (the mean of the Gaussian / the actor's output).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from collections.abc import Callable
+from functools import lru_cache
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from smc_gym.errors import ConfigError, check_keys
+
+TRAINED_DIR = Path(__file__).resolve().parent / "trained"
+KINDS = ("residual", "rl")
+ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU", "gelu": "GELU"}
+
+
+def _sha256(path: Path) -> str:
+    return hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+class SB3Actor:
+    """A deterministic SB3 policy rebuilt from ``policy.json`` + ``policy.pth`` (tensors only)."""
+
+    def __init__(self, folder: str | Path) -> None:
+        import torch
+        from gymnasium import spaces
+
+        folder = Path(folder)
+        self.folder = folder
+        self.meta = meta = json.loads((folder / "policy.json").read_text())
+        weights = folder / "policy.pth"
+        if meta.get("sha256") and _sha256(weights) != meta["sha256"]:
+            raise ConfigError(f"{weights}: sha256 differs from policy.json (corrupt or replaced file)")
+        obs_space = spaces.Box(-np.inf, np.inf, shape=(int(meta["obs_dim"]),), dtype=np.float64)
+        act_space = spaces.Box(-1.0, 1.0, shape=(int(meta["act_dim"]),), dtype=np.float32)
+        pk = dict(meta.get("policy_kwargs") or {})
+        act = pk.get("activation_fn")
+        if isinstance(act, str):
+            pk["activation_fn"] = getattr(torch.nn, ACTIVATIONS[act.lower()])
+        algo = meta["algo"]
+        if algo == "ppo":
+            from stable_baselines3.common.policies import ActorCriticPolicy as cls
+        elif algo == "sac":
+            from stable_baselines3.sac.policies import SACPolicy as cls
+        elif algo == "td3":
+            from stable_baselines3.td3.policies import TD3Policy as cls
+        else:
+            raise ConfigError(f"{folder}: unknown algo {algo!r}")
+        self.policy = cls(obs_space, act_space, lambda _: 0.0, **pk)
+        state = torch.load(weights, map_location="cpu", weights_only=True)
+        self.policy.load_state_dict(state)
+        self.policy.set_training_mode(False)
+        norm = meta.get("obs_norm")
+        self._norm = None
+        if norm:
+            self._norm = (np.asarray(norm["mean"]), np.sqrt(np.asarray(norm["var"]) + float(norm["epsilon"])), float(norm["clip_obs"]))
+        self.obs_indices = None if meta.get("obs_indices") is None else np.asarray(meta["obs_indices"], dtype=np.int64)
+
+    def __call__(self, agent_obs: np.ndarray) -> np.ndarray:
+        """Agent action(s) in [-1, 1] for one (n,) or a batch (N, n) of agent observations."""
+        o = np.asarray(agent_obs, dtype=np.float64)
+        if self.obs_indices is not None:
+            o = o[..., self.obs_indices]
+        if self._norm is not None:
+            mean, std, clip = self._norm
+            o = np.clip((o - mean) / std, -clip, clip)
+        a, _ = self.policy.predict(o, deterministic=True)
+        return np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
+
+
+@lru_cache(maxsize=16)
+def load_actor(folder: str) -> SB3Actor:
+    return SB3Actor(folder)
+
+
+def _action_box(env: Any, agent: Any):
+    if agent is not None and callable(getattr(env, "action_space", None)):
+        return env.action_space(agent)
+    if getattr(env, "num_envs", None) is not None and hasattr(env, "single_action_space"):
+        return env.single_action_space
+    return env.action_space
+
+
+class ResidualPolicy:
+    """Base SMC + shipped residual agent; see the module docstring."""
+
+    def __init__(self, env: Any, folder: str | Path, agent: Any = None) -> None:
+        import agents
+
+        self.actor = load_actor(str(folder))
+        r = self.actor.meta["residual"]
+        self.base_name = r["base"]
+        self.base = agents.make_policy(self.base_name, env) if agent is None else agents.make_policy(self.base_name, env, agent=agent)
+        box = _action_box(env, agent)
+        self._low, self._high = np.asarray(box.low, np.float64), np.asarray(box.high, np.float64)
+        self.scale = np.broadcast_to(np.asarray(r["scale"], dtype=np.float64), self._high.shape).copy()
+        self.period = int(r["agent_period"])
+        self.base_action_in_obs = bool(r.get("base_action_in_obs", True))
+        self.num_envs = getattr(env, "num_envs", None)
+        self.agent = agent
+        self.reset()
+
+    def reset(self, indices: Any = None) -> None:
+        if indices is None or self.num_envs is None:
+            self.base.reset()
+            self._k = 0 if self.num_envs is None else np.zeros(self.num_envs, dtype=np.int64)
+            self._delta = None
+        else:
+            self.base.reset(indices)
+            self._k[indices] = 0
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        obs = np.asarray(obs, dtype=np.float64)
+        u_base = np.asarray(self.base.act(obs), dtype=np.float64)
+        agent_obs = np.concatenate([obs, u_base / self._high], axis=-1) if self.base_action_in_obs else obs
+        if self.num_envs is None:
+            if self._k % self.period == 0 or self._delta is None:
+                self._delta = self.scale * self.actor(agent_obs)
+            self._k += 1
+        else:
+            new = (self._k % self.period == 0)
+            if self._delta is None:
+                self._delta = np.zeros_like(u_base)
+                new[:] = True
+            if new.any():
+                self._delta[new] = self.scale * self.actor(agent_obs[new])
+            self._k += 1
+        return np.minimum(np.maximum(u_base + self._delta, self._low), self._high)
+
+    def __call__(self, obs):
+        return self.act(obs)
+
+
+class RLPolicy:
+    """Shipped pure-RL agent: observation -> physical action; see the module docstring."""
+
+    def __init__(self, env: Any, folder: str | Path, agent: Any = None) -> None:
+        self.actor = load_actor(str(folder))
+        box = _action_box(env, agent)
+        self._low, self._high = np.asarray(box.low, np.float64), np.asarray(box.high, np.float64)
+        self.num_envs = getattr(env, "num_envs", None)
+
+    def reset(self, indices: Any = None) -> None:
+        """Stateless."""
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        a = self.actor(np.asarray(obs, dtype=np.float64))
+        return self._low + (a + 1.0) * 0.5 * (self._high - self._low)
+
+    def __call__(self, obs):
+        return self.act(obs)
+
+
+def shipped_folders(plant: str) -> dict[str, Path]:
+    """{kind: folder} of the models shipped for ``plant`` (``agents/trained/<plant>_<kind>/``)."""
+    out = {}
+    for kind in KINDS:
+        d = TRAINED_DIR / f"{plant}_{kind}"
+        if (d / "policy.json").exists() and (d / "policy.pth").exists():
+            out[kind] = d
+    return out
+
+
+def _factory(kind: str, folder: Path) -> Callable[..., Any]:
+    cls = ResidualPolicy if kind == "residual" else RLPolicy
+
+    def factory(env: Any, **kwargs: Any) -> Any:
+        check_keys(kwargs, ("agent",), f"{folder.name} (shipped {kind} policy)")
+        return cls(env, folder, agent=kwargs.get("agent"))
+
+    factory.__doc__ = f"Shipped {kind} policy from {folder} (see agents.learned)."
+    return factory
+
+
+def shipped_policies(plant: str) -> dict[str, Callable[..., Any]]:
+    """{"residual": factory, "rl": factory} for the models shipped for ``plant`` (may be empty)."""
+    return {kind: _factory(kind, folder) for kind, folder in shipped_folders(plant).items()}

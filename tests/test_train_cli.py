@@ -1,0 +1,150 @@
+"""smc-train: config resolution, CLI parsing, seed protocol, and an end-to-end smoke run."""
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import yaml
+
+import smc_gym  # noqa: F401
+from smc_gym.errors import ConfigError
+from train import cli, runner
+from train.config import RUN_KEYS, apply_set, resolve_config, split_config
+
+ROOT = Path(__file__).resolve().parents[1]
+RID = "smc_gym/CartPoleResidual-v0"
+
+
+def test_config_entry_default_and_overrides(tmp_path):
+    cfg = resolve_config(RID, "ppo")
+    assert cfg["train_scenarios"] == ["cartpole_paper_case1_train", "cartpole_paper_case2_train"]
+    assert cfg["obs_indices"] == [0, 1, 4, 5, 6]
+    dflt = resolve_config("smc_gym/NoSuchEntry-v0", "ppo")
+    assert dflt["n_steps"] == 256 and dflt["train_scenarios"] is None
+    extra = tmp_path / "extra.yml"
+    extra.write_text(yaml.safe_dump({RID: {"n_steps": 64, "policy_kwargs": {"net_arch": [8]}}}))
+    cfg2 = resolve_config(RID, "ppo", extra, ["learning_rate=1e-3", "policy_kwargs.log_std_init=-2", "gamma=0.995"])
+    assert cfg2["n_steps"] == 64
+    assert cfg2["policy_kwargs"] == {"net_arch": [8], "log_std_init": -2}  # nested merge, then --set
+    assert cfg2["learning_rate"] == pytest.approx(1e-3) and isinstance(cfg2["learning_rate"], float)
+    assert cfg2["gamma"] == 0.995
+    run, algo = split_config(cfg2)
+    assert set(run) <= RUN_KEYS and "n_steps" in algo and "train_scenarios" in run
+    flat = tmp_path / "flat.yml"
+    flat.write_text("n_epochs: 3\n")
+    assert resolve_config(RID, "ppo", flat)["n_epochs"] == 3
+
+
+def test_config_errors():
+    with pytest.raises(ConfigError, match="unknown algorithm"):
+        resolve_config(RID, "dqn")
+    with pytest.raises(ConfigError, match="key=value"):
+        apply_set({}, ["nonsense"])
+    with pytest.raises(ConfigError, match="unknown env id"):
+        runner.resolve_env("smc_gym/Nope-v0", None)
+
+
+def test_cli_every_field_documented_and_parsed():
+    helptext = cli.build_parser().format_help()
+    docs = cli._field_docs(cli.TrainArgs)
+    for name in ("env", "base", "algo", "timesteps", "seed", "config", "set", "out", "n_envs", "vec",
+                 "eval_freq", "checkpoint_freq", "resume"):
+        assert docs.get(name), name
+        assert "--" + name.replace("_", "-") in helptext
+    a = cli.parse_args(["--env", RID, "--algo", "sac", "--timesteps", "100", "--set", "a=1", "--set", "b=2", "--n-envs", "3"])
+    assert (a.algo, a.timesteps, a.set, a.n_envs, a.vec) == ("sac", 100, ["a=1", "b=2"], 3, "dummy")
+    assert cli.parse_args(["--resume", "somewhere"]).resume == "somewhere"
+    with pytest.raises(SystemExit):
+        cli.parse_args([])
+
+
+def test_env_resolution_kinds():
+    assert runner.resolve_env(RID, None)["base"] == "cartpole/ftsmc_sta"
+    assert runner.resolve_env(RID, "cartpole/gftsmc")["base"] == "cartpole/gftsmc"
+    assert runner.resolve_env("smc_gym/CartPole-v0", None)["kind"] == "rl"
+    r = runner.resolve_env("smc_gym/CartPole-v0", "cartpole/tsmc")
+    assert r["kind"] == "residual" and r["env_id"] == RID and r["scale"] == [5.0]
+    assert runner.resolve_env("usv_formation_v0", None)["kind"] == "multiagent"
+
+
+def test_training_seeds_come_from_train_range_and_scenarios_mix():
+    cfg = resolve_config(RID, "ppo")
+    run, _ = split_config(cfg)
+    env = runner.train_env_fn(runner.resolve_env(RID, None), run, rank=0, seed=0, in_subprocess=False)()
+    seeds, scen = [], []
+    for i in range(40):
+        _, info = env.reset(seed=0 if i == 0 else None)
+        seeds.append(info["episode_seed"])
+        scen.append(info["scenario_index"])
+    lo, hi = cfg["train_seed_range"]
+    assert all(lo <= s < hi for s in seeds) and hi <= 900
+    plan = runner.eval_plan(run)
+    assert all(900 <= s < 1000 for _, s in plan)  # evaluation seeds disjoint from training seeds
+    assert not set(seeds) & {s for _, s in plan}
+    assert set(scen) == {0, 1}
+    assert env.observation_space.shape == (5,)  # obs_indices applied
+    # the same run seed gives the same episode seeds (reproducible)
+    env2 = runner.train_env_fn(runner.resolve_env(RID, None), run, rank=0, seed=0, in_subprocess=False)()
+    seeds2 = [env2.reset(seed=0 if i == 0 else None)[1]["episode_seed"] for i in range(40)]
+    assert seeds2 == seeds
+
+
+def test_training_reward_terms():
+    plain = gym.make(RID, scenario="cartpole_paper_case1")
+    shaped = runner.TerminationPenalty(
+        runner.AbsErrorPenalty(runner.ChatterPenalty(gym.make(RID, scenario="cartpole_paper_case1"), coef=2.0), 1.0, 0.1), 7.0
+    )
+    plain.reset(seed=0)
+    shaped.reset(seed=0)
+    u_prev = None
+    for k, a in enumerate((0.0, 1.0, -1.0)):
+        _, r0, *_, i0 = plain.step(np.array([a], np.float32))
+        _, r1, *_, i1 = shaped.step(np.array([a], np.float32))
+        np.testing.assert_array_equal(i0["control"], i1["control"])  # shaping never changes the dynamics
+        e = abs(i0["state"][0] - i0["reference"][0])
+        chatter = 0.0 if u_prev is None else 2.0 * abs(i0["control"][0] - u_prev) / 50.0
+        assert r0 - r1 == pytest.approx(chatter + 0.01 * e / 0.1, rel=1e-9, abs=1e-12), k
+        u_prev = i0["control"][0]
+    assert chatter > 2.0 * 9.0 / 50.0  # the last step swung the residual from +5 N to -5 N
+
+
+def test_cli_smoke_run_writes_loadable_run_folder(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "train", "--env", RID, "--algo", "ppo", "--timesteps", "2048", "--seed", "3",
+           "--n-envs", "2", "--set", "n_steps=512", "--set", "batch_size=128", "--set", "eval_episodes=2",
+           "--eval-freq", "1024", "--checkpoint-freq", "1024", "--out", str(out), "--no-progress"]
+    p = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=240)
+    assert p.returncode == 0, p.stderr[-3000:]
+    meta = json.loads((out / "run.json").read_text())
+    assert meta["status"] == "done" and meta["timesteps"] >= 2048
+    assert meta["command"].startswith("smc-train --env") and meta["seed"] == 3
+    assert meta["package_version"] == smc_gym.__version__ and "commit" in meta["git"]
+    assert meta["wall_time_s"] > 0 and meta["segments"][0]["steps_per_s"] > 0
+    assert meta["seeds"]["train_seed_range"] == [0, 900]
+    fe = meta["final_eval"]
+    assert np.isfinite(fe["iae"]) and np.isfinite(fe["ci"]) and len(fe["episodes"]) == 2
+    cfg = yaml.safe_load((out / "config.yml").read_text())
+    assert cfg["n_steps"] == 512 and cfg["n_timesteps"] == 2048
+    assert json.loads((out / "evaluations.json").read_text())
+    from stable_baselines3 import PPO
+
+    model = PPO.load(out / "model.zip", device="cpu")
+    env = runner.make_single_env(meta["spec"], "cartpole_paper_case1", cfg, training=False)
+    obs, _ = env.reset(seed=900)
+    a, _ = model.predict(obs, deterministic=True)
+    assert a.shape == (1,) and np.all(np.abs(a) <= 1)
+    # exporting it gives a shipped-policy folder the loader accepts
+    dest = runner.export_policy(out, tmp_path / "ship" / "cartpole_residual")
+    from agents.learned import ResidualPolicy
+
+    pol = ResidualPolicy(gym.make("smc_gym/CartPole-v0"), dest)
+    plain = gym.make("smc_gym/CartPole-v0")
+    o, _ = plain.reset(seed=0)
+    assert pol.act(o).shape == (1,)
+    # a second run into the same folder is refused (resume instead)
+    p2 = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
+    assert p2.returncode != 0 and "--resume" in p2.stderr

@@ -1,0 +1,7 @@
+"""``python -m train ...`` = ``smc-train ...``."""
+
+import sys
+
+from train.cli import main
+
+sys.exit(main())

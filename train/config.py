@@ -1,0 +1,185 @@
+"""Hyperparameters as YAML keyed by env id, in the layout of rl-baselines3-zoo.
+
+One file per algorithm (``train/hyperparams/ppo.yml``, ``sac.yml``, ``td3.yml``); each top-level
+key is an env id (``smc_gym/CartPoleResidual-v0``, ``usv_formation_v0``, ...) or ``default``
+(used for ids without an entry). An entry mixes the zoo's run keys with the algorithm's
+constructor keywords:
+
+* run keys (:data:`RUN_KEYS`): ``n_timesteps``, ``n_envs``, ``policy``, ``normalize``,
+  ``env_kwargs`` (passed to ``gym.make``), ``train_scenarios`` (one is drawn per episode),
+  ``eval_scenarios``, ``eval_seeds``, ``eval_episodes``, ``chatter_coef`` (training-reward
+  penalty per unit of normalised ``|u_k - u_(k-1)|``), ``abs_error_coef``/``abs_error_scale``
+  (training-reward penalty ``coef dt sum|e|/scale``, aligned with IAE), ``obs_indices``
+  (agent-observation entries kept), ``rescale_action`` (pure RL: the agent acts in [-1, 1],
+  rescaled to the physical Box), ``termination_penalty``, ``train_seed_range``, ``noise_type``/``noise_std`` (TD3);
+* everything else goes to the SB3 algorithm (``learning_rate``, ``n_steps``, ``gamma``, ...);
+  ``policy_kwargs`` is a plain mapping (``net_arch``, ``activation_fn`` as a name such as
+  ``"tanh"``, ``log_std_init``), never a string to evaluate (the zoo evaluates strings; we
+  don't run code from config files).
+
+Overrides: ``--config FILE`` (a YAML file with the same layout, or a flat mapping applied to
+the env's entry) and ``--set key=value`` (value parsed as YAML; dotted keys reach nested
+mappings: ``policy_kwargs.net_arch=[32,32]``).
+"""
+
+from __future__ import annotations
+
+import copy
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from smc_gym.errors import ConfigError
+
+HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
+ALGOS = ("ppo", "sac", "td3")
+
+RUN_KEYS = frozenset(
+    {
+        "n_timesteps",
+        "n_envs",
+        "policy",
+        "normalize",
+        "env_kwargs",
+        "train_scenarios",
+        "eval_scenarios",
+        "eval_seeds",
+        "eval_episodes",
+        "chatter_coef",
+        "rescale_action",
+        "train_seed_range",
+        "noise_type",
+        "noise_std",
+        "obs_indices",
+        "abs_error_coef",
+        "abs_error_scale",
+        "termination_penalty",
+    }
+)
+
+# Defaults of the run keys (the algorithm's own defaults come from SB3).
+RUN_DEFAULTS: dict[str, Any] = {
+    "n_timesteps": 100_000,
+    "n_envs": 1,
+    "policy": "MlpPolicy",
+    "normalize": False,
+    "env_kwargs": {},
+    "train_scenarios": None,
+    "eval_scenarios": None,
+    "eval_seeds": [900, 1000],  # [start, stop): range(900, 1000)
+    "eval_episodes": 10,
+    "chatter_coef": 0.0,
+    "rescale_action": True,
+    "train_seed_range": [0, 900],  # [start, stop): episode seeds drawn from range(0, 900)
+    "noise_type": None,  # off-policy action noise: "normal" (TD3)
+    "noise_std": 0.1,
+    "obs_indices": None,  # keep only these agent-observation entries (None: all)
+    "abs_error_coef": 0.0,  # training reward - coef * dt * sum|e| / abs_error_scale
+    "abs_error_scale": 1.0,
+    "termination_penalty": 0.0,  # training reward - this on termination (fallen/diverged)
+}
+
+
+def parse_value(text: str) -> Any:
+    """A ``--set`` value: YAML scalar/list/mapping (``3e-4``, ``[64, 64]``, ``true``, ``tanh``)."""
+    try:
+        v = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        raise ConfigError(f"--set value {text!r} is not valid YAML: {exc}") from exc
+    # YAML 1.1 reads "3e-4" as a string; accept it as a float like the zoo's !!float
+    if isinstance(v, str):
+        try:
+            return float(v)
+        except ValueError:
+            return v
+    return v
+
+
+def apply_set(cfg: dict[str, Any], items: list[str]) -> dict[str, Any]:
+    """Apply ``key=value`` overrides (dotted keys for nested mappings) to a copy of ``cfg``."""
+    out = copy.deepcopy(cfg)
+    for item in items or []:
+        key, sep, val = item.partition("=")
+        if not sep or not key:
+            raise ConfigError(f"--set expects key=value, got {item!r}")
+        parts = key.strip().split(".")
+        node = out
+        for p in parts[:-1]:
+            nxt = node.get(p)
+            if nxt is None:
+                nxt = node[p] = {}
+            if not isinstance(nxt, dict):
+                raise ConfigError(f"--set {item!r}: {p!r} is not a mapping (it is {nxt!r})")
+            node = nxt
+        node[parts[-1]] = parse_value(val)
+    return out
+
+
+def _load_yaml(path: Path) -> dict[str, Any]:
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except FileNotFoundError as exc:
+        raise ConfigError(f"config file {str(path)!r} not found") from exc
+    if not isinstance(data, dict):
+        raise ConfigError(f"{path}: top level must be a mapping (env id -> hyperparameters)")
+    return data
+
+
+def _entry(table: dict[str, Any], env_id: str) -> dict[str, Any] | None:
+    if env_id in table:
+        return copy.deepcopy(table[env_id] or {})
+    return None
+
+
+def resolve_config(
+    env_id: str,
+    algo: str,
+    config_file: str | Path | None = None,
+    overrides: list[str] | None = None,
+    hyperparams_dir: Path = HYPERPARAMS_DIR,
+) -> dict[str, Any]:
+    """The resolved config of one run: run defaults < ``<algo>.yml`` entry < ``--config`` < ``--set``.
+
+    The ``<algo>.yml`` entry is the env id's entry, else ``default``. A ``--config`` file is
+    either in the same layout (it then contributes its ``env_id``/``default`` entry) or a flat
+    mapping of hyperparameters.
+    """
+    if algo not in ALGOS:
+        raise ConfigError(f"unknown algorithm {algo!r}; allowed: {list(ALGOS)}")
+    table = _load_yaml(hyperparams_dir / f"{algo}.yml")
+    base = _entry(table, env_id)
+    if base is None:
+        base = _entry(table, "default") or {}
+    cfg: dict[str, Any] = copy.deepcopy(RUN_DEFAULTS)
+    _merge(cfg, base)
+    if config_file is not None:
+        extra = _load_yaml(Path(config_file))
+        layered = _entry(extra, env_id)
+        if layered is None and "default" in extra and isinstance(extra["default"], dict):
+            layered = copy.deepcopy(extra["default"])
+        _merge(cfg, extra if layered is None else layered)
+    cfg = apply_set(cfg, overrides or [])
+    return cfg
+
+
+def _merge(dst: dict[str, Any], src: dict[str, Any]) -> None:
+    """Recursive update: nested mappings (env_kwargs, policy_kwargs) merge key by key."""
+    for k, v in src.items():
+        if isinstance(v, dict) and isinstance(dst.get(k), dict):
+            _merge(dst[k], v)
+        else:
+            dst[k] = copy.deepcopy(v)
+
+
+def split_config(cfg: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
+    """(run keys, algorithm keywords) of a resolved config."""
+    run = {k: v for k, v in cfg.items() if k in RUN_KEYS}
+    algo = {k: v for k, v in cfg.items() if k not in RUN_KEYS}
+    return run, algo
+
+
+def dump_yaml(cfg: dict[str, Any], path: Path) -> None:
+    from train.checkpoint import atomic_write_text
+
+    atomic_write_text(path, yaml.safe_dump(cfg, sort_keys=True))

@@ -1,0 +1,34 @@
+# TD3 hyperparameters keyed by env id (rl-baselines3-zoo layout; see train/config.py).
+
+default:
+  n_timesteps: !!float 5e4
+  n_envs: 1
+  policy: MlpPolicy
+  noise_type: normal
+  noise_std: 0.1
+  learning_rate: !!float 1e-3
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 1000
+  gamma: 0.99
+  train_freq: 1
+  gradient_steps: 1
+  policy_kwargs:
+    net_arch: [64, 64]
+
+smc_gym/CartPoleResidual-v0:
+  n_timesteps: !!float 1e5
+  n_envs: 1
+  train_scenarios: [cartpole_paper_case1_train, cartpole_paper_case2_train]
+  chatter_coef: 0.02
+  noise_type: normal
+  noise_std: 0.1
+  learning_rate: !!float 1e-3
+  buffer_size: 300000
+  batch_size: 256
+  learning_starts: 2000
+  gamma: 0.99
+  train_freq: 4
+  gradient_steps: 2
+  policy_kwargs:
+    net_arch: [64, 64]

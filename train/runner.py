@@ -1,0 +1,757 @@
+"""Library code of ``smc-train``: build envs, model, callbacks and the run folder; train; resume.
+
+Protocol (documented for the leaderboard, whose held-out seeds are >= 1000):
+
+* training episodes are reset with seeds drawn from ``train_seed_range`` = range(0, 900) by
+  default (each sub-env has its own seed generator, seeded from the run seed and its rank,
+  its state saved in checkpoints); with several ``train_scenarios`` the scenario of an episode
+  is drawn from its seed;
+* evaluation during training runs the deterministic policy on a FIXED list of
+  (scenario, seed) pairs: ``eval_episodes`` seeds from ``eval_seeds`` = range(900, 1000),
+  cycled over the ``eval_scenarios`` (default: the training scenarios), the same list at every
+  evaluation; the best model by mean evaluation return is kept as ``best_model.zip``.
+
+Run folder::
+
+    <run>/config.yml      the exact resolved config (hyperparameters + run keys)
+    <run>/run.json        command line, args, seeds, versions, git commit, wall time,
+                          timesteps, status, final evaluation metrics, resume records
+    <run>/model.zip       the final model (SB3)
+    <run>/best_model.zip  the best model by evaluation return
+    <run>/evaluations.json  every periodic evaluation
+    <run>/checkpoints/    periodic + on-signal checkpoints (train.checkpoint)
+    <run>/tb/             TensorBoard logs, only when tensorboard is importable
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import platform
+import subprocess
+import sys
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+
+import smc_gym
+from smc_gym.errors import ConfigError
+from train import checkpoint as ck
+from train.config import dump_yaml, resolve_config, split_config
+
+MULTIAGENT_IDS = ("usv_formation_v0",)
+
+# Default randomised training scenarios per plant (used when the config names none and they exist).
+TRAIN_SCENARIOS: dict[str, tuple[str, ...]] = {
+    "cartpole": ("cartpole_paper_case1_train", "cartpole_paper_case2_train"),
+    "qtr": ("qtr_train",),
+    "hover": ("hover_train",),
+    "usv": ("usv_train",),
+}
+
+
+# ------------------------------------------------------------------------------- wrappers
+class SeedRange(gym.Wrapper):
+    """Reset every episode with a seed drawn from ``range(low, high)`` (the training seeds).
+
+    A seed given to ``reset`` (SB3 seeds the first reset of a vec env) re-seeds the seed
+    generator; the generator state is exposed for checkpoints (``get_seed_state``).
+    """
+
+    def __init__(self, env: gym.Env, low: int, high: int, seed: int | None = None) -> None:
+        super().__init__(env)
+        if not 0 <= low < high:
+            raise ConfigError(f"train_seed_range must be [low, high) with 0 <= low < high, got [{low}, {high})")
+        self.low, self.high = int(low), int(high)
+        self._seed_rng = np.random.default_rng(seed)
+        self.last_seed: int | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._seed_rng = np.random.default_rng(seed)
+        s = int(self._seed_rng.integers(self.low, self.high))
+        self.last_seed = s
+        obs, info = self.env.reset(seed=s, options=options)
+        info["episode_seed"] = s
+        return obs, info
+
+    def get_seed_state(self) -> dict:
+        return self._seed_rng.bit_generator.state
+
+    def set_seed_state(self, state: dict) -> None:
+        self._seed_rng.bit_generator.state = state
+
+
+class ScenarioMixture(gym.Env):
+    """Several envs (same spaces, different scenarios); each episode runs one, drawn from its seed."""
+
+    def __init__(self, envs: list[gym.Env]) -> None:
+        self.envs = envs
+        self.observation_space = envs[0].observation_space
+        self.action_space = envs[0].action_space
+        for e in envs[1:]:
+            if e.observation_space != self.observation_space or e.action_space != self.action_space:
+                raise ConfigError("ScenarioMixture: all scenarios must have the same spaces")
+        self.metadata = envs[0].metadata
+        self._cur = envs[0]
+        self.index = 0
+
+    @property
+    def unwrapped(self):  # the current scenario's base env (dt, nominal, plant)
+        return self._cur.unwrapped
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self.index = int(np.random.default_rng([int(seed), 7]).integers(len(self.envs)))
+        else:
+            self.index = int(self.np_random.integers(len(self.envs)))
+        self._cur = self.envs[self.index]
+        obs, info = self._cur.reset(seed=seed, options=options)
+        info["scenario_index"] = self.index
+        return obs, info
+
+    def step(self, action):
+        return self._cur.step(action)
+
+    def close(self) -> None:
+        for e in self.envs:
+            e.close()
+
+
+class ChatterPenalty(gym.Wrapper):
+    """Training reward minus ``coef * sum_i |u_k - u_(k-1)|_i / u_high_i`` (the applied control
+    of ``info["control"]``; with an agent period > 1 the controls compared are the last ones of
+    successive agent steps)."""
+
+    def __init__(self, env: gym.Env, coef: float) -> None:
+        super().__init__(env)
+        self.coef = float(coef)
+        high = np.asarray(env.unwrapped.action_space.high, dtype=np.float64)
+        self._high = np.where(np.isfinite(high) & (high > 0), high, 1.0)
+        self._u_prev: np.ndarray | None = None
+
+    def reset(self, **kw):
+        obs, info = self.env.reset(**kw)
+        self._u_prev = None
+        return obs, info
+
+    def step(self, action):
+        obs, r, term, trunc, info = self.env.step(action)
+        u = np.asarray(info.get("control", 0.0), dtype=np.float64)
+        if self._u_prev is not None:
+            r = float(r) - self.coef * float(np.sum(np.abs(u - self._u_prev) / self._high))
+        self._u_prev = u
+        return obs, r, term, trunc, info
+
+
+class ObsSelect(gym.ObservationWrapper):
+    """Keep only the observation entries ``indices`` (e.g. drop the cart position, which runs
+    away unboundedly and does not enter the pole's dynamics)."""
+
+    def __init__(self, env: gym.Env, indices: list[int]) -> None:
+        super().__init__(env)
+        self.indices = np.asarray(indices, dtype=np.int64)
+        n = env.observation_space.shape[0]
+        if self.indices.size == 0 or self.indices.min() < -n or self.indices.max() >= n:
+            raise ConfigError(f"obs_indices {indices!r} out of range for an observation of size {n}")
+        box = env.observation_space
+        self.observation_space = gym.spaces.Box(box.low[self.indices], box.high[self.indices], dtype=box.dtype)
+
+    def observation(self, obs):
+        return np.asarray(obs)[self.indices]
+
+
+class AbsErrorPenalty(gym.Wrapper):
+    """Training reward minus ``coef * (t_(k+1) - t_k) * sum_i |e_i| / e_scale`` on the tracked
+    states (``position_index``): aligns the training reward with the IAE metric."""
+
+    def __init__(self, env: gym.Env, coef: float, e_scale: float) -> None:
+        super().__init__(env)
+        self.coef, self.e_scale = float(coef), float(e_scale)
+        self._pos = list(getattr(env.unwrapped, "position_index", ()) or ())
+        self._t = 0.0
+
+    def reset(self, **kw):
+        obs, info = self.env.reset(**kw)
+        self._t = float(info.get("t", 0.0))
+        return obs, info
+
+    def step(self, action):
+        obs, r, term, trunc, info = self.env.step(action)
+        if self._pos:
+            e = np.asarray(info["state"])[self._pos] - np.asarray(info["reference"]).reshape(-1)[: len(self._pos)]
+            r = float(r) - self.coef * (float(info["t"]) - self._t) * float(np.sum(np.abs(e))) / self.e_scale
+        self._t = float(info["t"])
+        return obs, r, term, trunc, info
+
+
+class TerminationPenalty(gym.Wrapper):
+    """Training reward minus ``penalty`` when an episode terminates (fallen, diverged): with
+    negative per-step rewards, ending the episode early would otherwise pay."""
+
+    def __init__(self, env: gym.Env, penalty: float) -> None:
+        super().__init__(env)
+        self.penalty = float(penalty)
+
+    def step(self, action):
+        obs, r, term, trunc, info = self.env.step(action)
+        if term:
+            r = float(r) - self.penalty
+        return obs, r, term, trunc, info
+
+
+# ----------------------------------------------------------------------------- env factory
+def plant_of(env_id: str) -> str:
+    if env_id in MULTIAGENT_IDS:
+        return "usv"
+    if env_id in smc_gym.RESIDUAL_ENVS:
+        env_id = smc_gym.RESIDUAL_ENVS[env_id][0]
+    entry = smc_gym.ENVS.get(env_id)
+    if entry is None:
+        return ""
+    mod = entry[0].split(":")[0].rsplit(".", 1)[-1]
+    return {"usv_single": "usv"}.get(mod, mod)
+
+
+def resolve_env(env_id: str, base: str | None) -> dict[str, Any]:
+    """What to build for ``--env`` (and ``--base``): residual, pure RL, or multi-agent residual."""
+    if env_id in MULTIAGENT_IDS:
+        return {"kind": "multiagent", "env_id": env_id, "base": base or "usv/asofntsmc"}
+    if env_id in smc_gym.RESIDUAL_ENVS:
+        base_id, default_base, scale, period = smc_gym.RESIDUAL_ENVS[env_id]
+        return {"kind": "residual", "env_id": env_id, "base_id": base_id, "base": base or default_base,
+                "scale": list(scale), "agent_period": int(period)}
+    if env_id not in gym.registry:
+        raise ConfigError(
+            f"unknown env id {env_id!r}; residual ids: {sorted(smc_gym.RESIDUAL_ENVS)}, plain ids: "
+            f"{sorted(smc_gym.ENVS)}, multi-agent: {list(MULTIAGENT_IDS)}"
+        )
+    if base is not None:
+        # a plain id with --base: residual training on that id with its residual id's scale/period
+        for rid, (base_id, _b, scale, period) in smc_gym.RESIDUAL_ENVS.items():
+            if base_id == env_id:
+                return {"kind": "residual", "env_id": rid, "base_id": base_id, "base": base,
+                        "scale": list(scale), "agent_period": int(period)}
+        raise ConfigError(f"--base needs a residual-capable env; {env_id!r} has no residual id")
+    return {"kind": "rl", "env_id": env_id}
+
+
+def default_train_scenarios(plant: str) -> list[str] | None:
+    from smc_gym.scenarios import list_scenarios
+
+    try:
+        have = set(list_scenarios(plant))
+    except ModuleNotFoundError:
+        return None
+    names = [s for s in TRAIN_SCENARIOS.get(plant, ()) if s in have]
+    return names or None
+
+
+def make_single_env(spec: dict[str, Any], scenario: str | None, run: dict[str, Any], training: bool) -> gym.Env:
+    """One env of the run (no seed/monitor wrappers): the residual or plain id with its scenario."""
+    kw = dict(run.get("env_kwargs") or {})
+    if scenario is not None:
+        kw["scenario"] = scenario
+    if spec["kind"] == "residual":
+        env = gym.make(spec["env_id"], base=spec["base"], **kw)
+    else:
+        env = gym.make(spec["env_id"], **kw)
+        if run.get("rescale_action", True) and isinstance(env.action_space, gym.spaces.Box):
+            env = gym.wrappers.RescaleAction(env, -1.0, 1.0)
+    if training and float(run.get("chatter_coef") or 0.0) > 0:
+        env = ChatterPenalty(env, float(run["chatter_coef"]))
+    if training and float(run.get("abs_error_coef") or 0.0) > 0:
+        env = AbsErrorPenalty(env, float(run["abs_error_coef"]), float(run.get("abs_error_scale") or 1.0))
+    if training and float(run.get("termination_penalty") or 0.0) > 0:
+        env = TerminationPenalty(env, float(run["termination_penalty"]))
+    if run.get("obs_indices") is not None:
+        env = ObsSelect(env, list(run["obs_indices"]))
+    return env
+
+
+def _ignore_signals() -> None:
+    """Sub-process workers leave SIGINT/SIGTERM to the trainer (which checkpoints, then closes them)."""
+    import signal
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+
+
+def train_env_fn(spec: dict[str, Any], run: dict[str, Any], rank: int, seed: int, in_subprocess: bool) -> Callable[[], gym.Env]:
+    def _make() -> gym.Env:
+        if in_subprocess:
+            _ignore_signals()
+            import torch
+
+            torch.set_num_threads(1)
+        import smc_gym  # noqa: F401 - registers the ids in a fresh worker
+        from stable_baselines3.common.monitor import Monitor
+
+        scen = run.get("train_scenarios") or [None]
+        envs = [make_single_env(spec, s, run, training=True) for s in scen]
+        env = envs[0] if len(envs) == 1 else ScenarioMixture(envs)
+        lo, hi = run.get("train_seed_range") or (0, 900)
+        env = SeedRange(env, int(lo), int(hi), seed=np.random.SeedSequence([seed, rank]).generate_state(1)[0])
+        return Monitor(env)
+
+    return _make
+
+
+def eval_plan(run: dict[str, Any]) -> list[tuple[str | None, int]]:
+    """The fixed (scenario, seed) list of the periodic evaluation."""
+    scen = run.get("eval_scenarios") or run.get("train_scenarios") or [None]
+    lo, hi = run.get("eval_seeds") or (900, 1000)
+    seeds = list(range(int(lo), int(hi)))[: int(run.get("eval_episodes") or 10)]
+    return [(scen[i % len(scen)], s) for i, s in enumerate(seeds)]
+
+
+def episode_metrics(env: gym.Env, predict: Callable[[np.ndarray], np.ndarray], seed: int) -> dict[str, float]:
+    """Return (env reward), IAE of the tracked states, chattering index of the applied control."""
+    base = env.unwrapped
+    pos = list(getattr(base, "position_index", ()) or ())
+    obs, info = env.reset(seed=seed)
+    ret, iae, tv, n, u_prev, t_end = 0.0, 0.0, 0.0, 0, None, 0.0
+    done = False
+    while not done:
+        obs, r, term, trunc, info = env.step(predict(obs))
+        ret += float(r)
+        n += 1
+        if pos:
+            e = np.asarray(info["state"])[pos] - np.asarray(info["reference"]).reshape(-1)[: len(pos)]
+            # agent steps may span agent_period control steps
+            iae += float(np.sum(np.abs(e))) * (float(info["t"]) - t_end)
+        t_end = float(info["t"])
+        u = np.asarray(info["control"], dtype=np.float64)
+        if u_prev is not None:
+            tv += float(np.sum(np.abs(u - u_prev)))
+        u_prev = u
+        done = term or trunc
+    return {"return": ret, "iae": iae, "ci": tv / max(t_end, 1e-12), "steps": n,
+            "terminated": bool(term), "diverged": bool(info.get("diverged", False))}
+
+
+class Evaluator:
+    """Deterministic evaluation of the model on the fixed plan (single envs, env reward)."""
+
+    def __init__(self, spec: dict[str, Any], run: dict[str, Any]) -> None:
+        self.plan = eval_plan(run)
+        self.envs: dict[Any, gym.Env] = {}
+        for sc, _ in self.plan:
+            if sc not in self.envs:
+                self.envs[sc] = make_single_env(spec, sc, run, training=False)
+
+    def __call__(self, model: Any) -> dict[str, Any]:
+        from train.checkpoint import _vecnormalize
+
+        vn = _vecnormalize(model.get_env())
+
+        def predict(obs):
+            o = vn.normalize_obs(obs) if vn is not None else obs
+            a, _ = model.predict(o, deterministic=True)
+            return a
+
+        rows = []
+        for sc, seed in self.plan:
+            m = episode_metrics(self.envs[sc], predict, seed)
+            m.update(scenario=sc, seed=seed)
+            rows.append(m)
+        out = {k: float(np.mean([r[k] for r in rows])) for k in ("return", "iae", "ci")}
+        out["return_std"] = float(np.std([r["return"] for r in rows]))
+        out["episodes"] = rows
+        return out
+
+
+def make_eval_callback(run_dir: Path, evaluator: Evaluator, every: int, stopper: ck.GracefulExit):
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class _Eval(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.last = 0
+            path = run_dir / "evaluations.json"
+            self.history = json.loads(path.read_text()) if path.exists() else []
+            self.best = max((h["return"] for h in self.history), default=-np.inf)
+
+        def _on_training_start(self) -> None:
+            self.last = self.num_timesteps
+
+        def _on_step(self) -> bool:
+            return True
+
+        def _on_rollout_end(self) -> None:
+            if not every or self.num_timesteps - self.last < every or stopper.requested:
+                return
+            self.last = self.num_timesteps
+            res = evaluator(self.model)
+            rec = {k: v for k, v in res.items() if k != "episodes"}
+            rec["timesteps"] = int(self.num_timesteps)
+            self.history.append(rec)
+            ck.atomic_write_json(run_dir / "evaluations.json", self.history)
+            self.logger.record("eval/mean_return", rec["return"])
+            self.logger.record("eval/mean_iae", rec["iae"])
+            self.logger.record("eval/mean_ci", rec["ci"])
+            if rec["return"] > self.best:
+                self.best = rec["return"]
+                ck.atomic_write_path(run_dir / "best_model.zip", self.model.save)
+
+    return _Eval()
+
+
+# --------------------------------------------------------------------------- model, vec env
+ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU", "gelu": "GELU"}
+
+
+def _algo_cls(algo: str):
+    from stable_baselines3 import PPO, SAC, TD3
+
+    return {"ppo": PPO, "sac": SAC, "td3": TD3}[algo]
+
+
+def policy_kwargs(pk: dict[str, Any] | None) -> dict[str, Any]:
+    import torch
+
+    pk = dict(pk or {})
+    act = pk.get("activation_fn")
+    if isinstance(act, str):
+        name = ACTIVATIONS.get(act.lower())
+        if name is None:
+            raise ConfigError(f"policy_kwargs.activation_fn {act!r} unknown; allowed: {sorted(ACTIVATIONS)}")
+        pk["activation_fn"] = getattr(torch.nn, name)
+    return pk
+
+
+def build_vec_env(spec: dict[str, Any], run: dict[str, Any], seed: int, n_envs: int, vec: str):
+    if spec["kind"] == "multiagent":
+        from train.multiagent import make_multiagent_vec_env
+
+        return make_multiagent_vec_env(spec, run, seed, n_envs, vec)
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    sub = vec == "subproc" and n_envs > 1
+    fns = [train_env_fn(spec, run, i, seed, in_subprocess=sub) for i in range(n_envs)]
+    if sub:
+        return SubprocVecEnv(fns, start_method="forkserver")
+    if vec not in ("dummy", "subproc"):
+        raise ConfigError(f"--vec must be 'dummy' or 'subproc', got {vec!r}")
+    return DummyVecEnv(fns)
+
+
+def wrap_normalize(venv, run: dict[str, Any], gamma: float):
+    norm = run.get("normalize")
+    if not norm:
+        return venv
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    kw = norm if isinstance(norm, dict) else {}
+    return VecNormalize(venv, gamma=gamma, **kw)
+
+
+def build_model(algo: str, algo_kw: dict[str, Any], run: dict[str, Any], venv, seed: int, tb: str | None):
+    kw = dict(algo_kw)
+    kw["policy_kwargs"] = policy_kwargs(kw.get("policy_kwargs"))
+    if algo == "td3" and run.get("noise_type") == "normal":
+        from stable_baselines3.common.noise import NormalActionNoise
+
+        m = venv.action_space.shape[0]
+        kw["action_noise"] = NormalActionNoise(np.zeros(m), float(run.get("noise_std", 0.1)) * np.ones(m))
+    for k in ("learning_rate", "gamma", "gae_lambda", "clip_range", "ent_coef", "vf_coef", "max_grad_norm", "tau"):
+        if isinstance(kw.get(k), str):
+            try:
+                kw[k] = float(kw[k])
+            except ValueError:
+                pass
+    return _algo_cls(algo)(run.get("policy", "MlpPolicy"), venv, seed=seed, verbose=0, device="cpu", tensorboard_log=tb, **kw)
+
+
+# ------------------------------------------------------------------------------ metadata
+def git_info() -> dict[str, Any]:
+    root = Path(__file__).resolve().parents[1]
+    try:
+        commit = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True, timeout=10).stdout.strip()
+        dirty = bool(subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=root,
+                                    capture_output=True, text=True, timeout=10).stdout.strip())
+    except (OSError, subprocess.SubprocessError):
+        commit, dirty = None, None
+    return {"commit": commit or None, "dirty": dirty}
+
+
+def versions() -> dict[str, str]:
+    import stable_baselines3
+    import torch
+
+    return {"smc_gym": smc_gym.__version__, "stable_baselines3": stable_baselines3.__version__,
+            "torch": torch.__version__, "gymnasium": gym.__version__, "numpy": np.__version__,
+            "python": platform.python_version()}
+
+
+def tensorboard_available() -> bool:
+    try:
+        import tensorboard  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+def default_run_dir(env_id: str, algo: str, seed: int, root: str = "runs") -> Path:
+    slug = env_id.replace("smc_gym/", "").replace("/", "_")
+    stamp = _dt.datetime.now().strftime("%Y%m%d-%H%M%S")
+    return Path(root) / f"{slug}-{algo}-s{seed}-{stamp}"
+
+
+# ------------------------------------------------------------------------------- training
+def train(args: dict[str, Any], argv: list[str] | None = None) -> tuple[Path, int]:
+    """A new run from CLI-style ``args`` (see :class:`train.cli.TrainArgs`); returns (run dir, exit code)."""
+    spec = resolve_env(args["env"], args.get("base"))
+    cfg = resolve_config(spec["env_id"] if spec["kind"] != "multiagent" else args["env"], args["algo"],
+                         args.get("config"), args.get("set"))
+    run, _ = split_config(cfg)
+    if args.get("timesteps") is not None:
+        cfg["n_timesteps"] = int(args["timesteps"])
+    if args.get("n_envs") is not None:
+        cfg["n_envs"] = int(args["n_envs"])
+    if not cfg.get("train_scenarios"):
+        cfg["train_scenarios"] = default_train_scenarios(plant_of(spec["env_id"]))
+    run_dir = Path(args["out"]) if args.get("out") else default_run_dir(args["env"], args["algo"], int(args["seed"]))
+    if (run_dir / "run.json").exists():
+        raise ConfigError(f"{run_dir} already holds a run; continue it with `smc-train --resume {run_dir}`")
+    run_dir.mkdir(parents=True, exist_ok=True)
+    dump_yaml(cfg, run_dir / "config.yml")
+    meta = {
+        "command": " ".join(argv if argv is not None else sys.argv),
+        "argv": list(argv if argv is not None else sys.argv[1:]),
+        "args": args,
+        "spec": spec,
+        "env_id": args["env"],
+        "algo": args["algo"],
+        "seed": int(args["seed"]),
+        "seeds": {"train_seed_range": cfg.get("train_seed_range"), "eval_plan": eval_plan(cfg),
+                  "note": "training episode seeds are drawn from train_seed_range only; "
+                          "leaderboard held-out seeds (>= 1000) are disjoint"},
+        "package_version": smc_gym.__version__,
+        "versions": versions(),
+        "git": git_info(),
+        "host": {"cpus": os.cpu_count(), "platform": platform.platform()},
+        "started": _now(),
+        "status": "running",
+        "target_timesteps": int(cfg["n_timesteps"]),
+        "timesteps": 0,
+        "wall_time_s": 0.0,
+        "segments": [],
+        "resumes": [],
+    }
+    ck.atomic_write_json(run_dir / "run.json", meta)
+    return run_dir, _run_segment(run_dir, meta, cfg, args, resume=False)
+
+
+def resume(run_dir: str | Path, argv: list[str] | None = None, overrides: dict[str, Any] | None = None) -> tuple[Path, int]:
+    """Continue ``run_dir`` from its last checkpoint until its requested total timesteps."""
+    import yaml
+
+    run_dir = Path(run_dir)
+    try:
+        meta = json.loads((run_dir / "run.json").read_text())
+        cfg = yaml.safe_load((run_dir / "config.yml").read_text())
+    except FileNotFoundError as exc:
+        raise ConfigError(f"{run_dir} is not a run folder (no run.json/config.yml)") from exc
+    args = dict(meta["args"])
+    args.update(overrides or {})
+    meta["resumes"].append({"at": _now(), "command": " ".join(argv if argv is not None else sys.argv),
+                            "from_checkpoint": None, "from_timesteps": None})
+    return run_dir, _run_segment(run_dir, meta, cfg, args, resume=True)
+
+
+def _run_segment(run_dir: Path, meta: dict[str, Any], cfg: dict[str, Any], args: dict[str, Any], resume: bool) -> int:
+    import torch
+
+    torch.set_num_threads(int(args.get("threads") or 1))
+    t0 = time.time()
+    stopper = ck.GracefulExit().install()
+    spec = meta["spec"]
+    algo = meta["algo"]
+    seed = int(meta["seed"])
+    run, algo_kw = split_config(cfg)
+    n_envs = int(cfg.get("n_envs") or 1)
+    venv = build_vec_env(spec, run, seed, n_envs, args.get("vec") or "dummy")
+    tb = str(run_dir / "tb") if tensorboard_available() else None
+    try:
+        venv = wrap_normalize(venv, run, float(algo_kw.get("gamma", 0.99)))
+        if resume:
+            ckpt = ck.latest_checkpoint(run_dir)
+            if ckpt is None:
+                raise ConfigError(f"{run_dir}: no complete checkpoint to resume from")
+            model, state = ck.load_checkpoint(_algo_cls(algo), ckpt, venv)
+            if tb:
+                model.tensorboard_log = tb
+            meta["resumes"][-1].update(from_checkpoint=ckpt.name, from_timesteps=int(model.num_timesteps))
+            # wall time up to the checkpoint (a SIGKILLed segment never wrote its own record)
+            meta["wall_time_s"] = float(state.get("wall_time_s", meta.get("wall_time_s", 0.0)))
+        else:
+            model = build_model(algo, algo_kw, run, venv, seed, tb)
+        ck.atomic_write_json(run_dir / "run.json", meta)
+        target = int(cfg["n_timesteps"])
+        evaluator = Evaluator(spec, run)
+        elapsed_before = float(meta.get("wall_time_s", 0.0))
+
+        def extra() -> dict[str, Any]:
+            return {"wall_time_s": elapsed_before + time.time() - t0}
+
+        from stable_baselines3.common.callbacks import CallbackList
+
+        cbs = CallbackList([
+            ck.make_callbacks(run_dir, int(args.get("checkpoint_freq") or 0), stopper, extra),
+            make_eval_callback(run_dir, evaluator, int(args.get("eval_freq") or 0), stopper),
+        ])
+        remaining = target - int(model.num_timesteps)
+        start_steps = int(model.num_timesteps)
+        if remaining > 0 and not stopper.requested:
+            model.learn(remaining, callback=cbs, reset_num_timesteps=not resume,
+                        progress_bar=bool(args.get("progress", True)), tb_log_name="run")
+        seg = {"start_timesteps": start_steps, "end_timesteps": int(model.num_timesteps),
+               "wall_time_s": time.time() - t0, "started": _dt.datetime.fromtimestamp(t0, _dt.timezone.utc).isoformat(timespec="seconds")}
+        if stopper.requested:
+            ckpt = ck.save_checkpoint(model, run_dir, extra())
+            meta["status"] = "interrupted"
+            seg["stopped_by_signal"] = int(stopper.signum)
+            seg["checkpoint"] = ckpt.name
+            code = stopper.exit_code
+        else:
+            ck.save_checkpoint(model, run_dir, extra())
+            ck.atomic_write_path(run_dir / "model.zip", model.save)
+            if model.get_env() is not None and ck._vecnormalize(model.get_env()) is not None:
+                import pickle
+
+                vn = ck._vecnormalize(model.get_env())
+                ck.atomic_write(run_dir / "vecnormalize.pkl", lambda f: pickle.dump(vn, f))
+            final = evaluator(model)
+            meta["final_eval"] = final
+            meta["status"] = "done"
+            code = 0
+        seg["steps_per_s"] = (seg["end_timesteps"] - start_steps) / max(seg["wall_time_s"], 1e-9)
+        meta["segments"].append(seg)
+        meta["timesteps"] = int(model.num_timesteps)
+        meta["wall_time_s"] = elapsed_before + seg["wall_time_s"]
+        meta["finished"] = _now()
+        ck.atomic_write_json(run_dir / "run.json", meta)
+        return code
+    finally:
+        stopper.restore()
+        venv.close()
+
+
+# ------------------------------------------------------------------------------ shipping
+def export_policy(run_dir: str | Path, dest: str | Path, model_file: str = "model.zip", plant: str | None = None) -> Path:
+    """Write a shipped-policy folder (see :mod:`agents.learned`) from a finished run.
+
+    ``policy.pth`` holds the policy's state_dict only (tensors, loadable with
+    ``torch.load(weights_only=True)``); ``policy.json`` the plain description needed to
+    rebuild it; ``run.json``/``config.yml`` are copied from the run.
+    """
+    import hashlib
+    import shutil
+
+    import torch
+    import yaml
+
+    run_dir, dest = Path(run_dir), Path(dest)
+    meta = json.loads((run_dir / "run.json").read_text())
+    cfg = yaml.safe_load((run_dir / "config.yml").read_text())
+    spec, algo = meta["spec"], meta["algo"]
+    model = _algo_cls(algo).load(run_dir / model_file, device="cpu")
+    pk = dict(cfg.get("policy_kwargs") or {})
+    for k in ("use_sde",):
+        if k in cfg:
+            pk[k] = cfg[k]
+    if algo == "ppo" and cfg.get("use_sde"):
+        pk.setdefault("full_std", True)
+    desc: dict[str, Any] = {
+        "format": 1,
+        "plant": plant or plant_of(spec["env_id"]),
+        "kind": "rl" if spec["kind"] == "rl" else "residual",
+        "algo": algo,
+        "obs_dim": int(model.observation_space.shape[0]),
+        "act_dim": int(model.action_space.shape[0]),
+        "policy_kwargs": pk,
+        "obs_indices": cfg.get("obs_indices"),
+        "obs_norm": None,
+        "source_run": run_dir.name,
+        "model_file": model_file,
+        "timesteps": int(meta.get("timesteps", 0)),
+    }
+    if spec["kind"] != "rl":
+        desc["residual"] = {"base": spec["base"], "scale": spec.get("scale"), "agent_period": spec.get("agent_period", 1),
+                            "base_action_in_obs": True}
+        if spec["kind"] == "multiagent":
+            desc["residual"].update({k: spec[k] for k in ("scale", "agent_period") if k in spec})
+        desc["env_id"] = smc_gym.RESIDUAL_ENVS[spec["env_id"]][0] if spec["env_id"] in smc_gym.RESIDUAL_ENVS else spec["env_id"]
+    else:
+        desc["env_id"] = spec["env_id"]
+    vn_path = run_dir / "vecnormalize.pkl"
+    if cfg.get("normalize") and vn_path.exists():
+        import pickle
+
+        with open(vn_path, "rb") as f:  # the run's own file
+            vn = pickle.load(f)
+        desc["obs_norm"] = {"mean": vn.obs_rms.mean.tolist(), "var": vn.obs_rms.var.tolist(),
+                            "epsilon": float(vn.epsilon), "clip_obs": float(vn.clip_obs)}
+    dest.mkdir(parents=True, exist_ok=True)
+    state = {k: v.detach().cpu().clone() for k, v in model.policy.state_dict().items()}
+    ck.atomic_write(dest / "policy.pth", lambda f: torch.save(state, f))
+    desc["sha256"] = hashlib.sha256((dest / "policy.pth").read_bytes()).hexdigest()
+    ck.atomic_write_json(dest / "policy.json", desc)
+    slim = {k: v for k, v in meta.items() if k != "final_eval"}
+    slim["final_eval"] = {k: v for k, v in (meta.get("final_eval") or {}).items() if k != "episodes"}
+    ck.atomic_write_json(dest / "run.json", slim)
+    shutil.copyfile(run_dir / "config.yml", dest / "config.yml")
+    return dest
+
+
+# ------------------------------------------------------------------ acceptance evaluation
+# Settings on which a shipped policy is compared with its base (issue #6 acceptance):
+# each paper scenario at every corner/midpoint of the trained range.
+ACCEPTANCE_SETTINGS: dict[str, list[dict[str, Any]]] = {
+    "cartpole": [
+        {"scenario": sc, "disturbance_scale": ds, "uncertainty_scale": us}
+        for sc in ("cartpole_paper_case1", "cartpole_paper_case2")
+        for ds in (0.0, 1.0, 2.0)
+        for us in (0.0, 1.0, 1.5)
+    ],
+}
+PLAIN_IDS = {"cartpole": "smc_gym/CartPole-v0", "qtr": "smc_gym/QTRAttitude-v0",
+             "hover": "smc_gym/QuanserHover3DOF-v0", "usv": "smc_gym/USVFormation-v0"}
+
+
+def policy_episode(env_id: str, policy_name: str, setting: dict[str, Any], seed: int) -> dict[str, float]:
+    """IAE / chattering index / return of one deterministic episode of a registered policy."""
+    import agents
+
+    env = gym.make(env_id, **setting)
+    pol = agents.make_policy(policy_name, env)
+
+    def predict(obs):
+        return pol.act(obs)
+
+    pol.reset()
+    out = episode_metrics(env, predict, seed)
+    env.close()
+    return out
+
+
+def grid_eval(plant: str, policy_names: list[str], seeds: list[int] = (0,), settings: list[dict] | None = None) -> list[dict[str, Any]]:
+    """Rows {setting, policy, seed, iae, ci, return, ...} over the acceptance settings."""
+    rows = []
+    for st in settings or ACCEPTANCE_SETTINGS[plant]:
+        for name in policy_names:
+            for s in seeds:
+                m = policy_episode(PLAIN_IDS[plant], name, st, int(s))
+                rows.append({"setting": dict(st), "policy": name, "seed": int(s), **m})
+    return rows
