@@ -196,3 +196,17 @@ def test_pulse_torque_scalar_fast_path_equals_array_form():
     arr = hv.pulse_torque(ts, t0, c0, s0, *amps, 1.0, ARRAY)
     for i, t in enumerate(ts):
         np.testing.assert_allclose(hv.pulse_torque(float(t), t0, c0, s0, *amps), [a[i] for a in arr], rtol=0, atol=1e-15)
+
+
+@pytest.mark.parametrize("name", ["hover/mstw", "hover/stw"])
+def test_controller_law_array_backend_matches_scalar(name):
+    env = gym.make("smc_gym/QuanserHover3DOF-v0")
+    pol = agents.make_policy(name, env)
+    rng = np.random.default_rng(7)
+    O = rng.uniform(-0.3, 0.3, (19, 8))
+    S = rng.uniform(-0.1, 0.1, (3, 8))
+    u_arr, s_arr = pol.law(list(O), list(S), ARRAY)
+    for i in range(8):
+        u, s = pol.law(O[:, i].tolist(), S[:, i].tolist(), pol.xp)
+        np.testing.assert_allclose([c[i] for c in u_arr], u, rtol=0, atol=1e-14)
+        np.testing.assert_allclose([c[i] for c in s_arr], s, rtol=0, atol=1e-15)

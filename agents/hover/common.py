@@ -21,13 +21,12 @@ the same applied voltages.
 
 from __future__ import annotations
 
-import dataclasses
 from typing import Any
 
 from agents.base import ComponentPolicy
 from smc_gym.backend import sig
 from smc_gym.dynamics import hover as hv
-from smc_gym.errors import ConfigError, check_keys
+from smc_gym.errors import ConfigError
 
 # observation layout of smc_gym/QuanserHover3DOF-v0
 THETA, THETADOT, THETA_D, THETADOT_D, THETADDOT_D, VOLTAGE = 0, 3, 6, 9, 12, 15
@@ -38,18 +37,11 @@ _ZERO3 = (0.0, 0.0, 0.0)
 class HoverSTWPolicy(ComponentPolicy):
     """Base of the (modified) super-twisting laws; subclasses set ``gains_cls`` and the exponents."""
 
-    gains_cls: type = object
-
-    @classmethod
-    def build(cls, env: Any, **kwargs: Any):
-        allowed = [f.name for f in dataclasses.fields(cls.gains_cls)]
-        check_keys(kwargs, allowed, f"make_policy({cls.name!r})")
-        return cls(env, cls.gains_cls(**kwargs))
+    gains_cls: type | None = None
+    nominal_cls = hv.HoverParams  # the base's build() and __init__ check gains and the plant
 
     def __init__(self, env: Any, gains: Any) -> None:
         super().__init__(env, gains)
-        if not isinstance(self.nominal, hv.HoverParams):
-            raise TypeError(f"{self.name} needs an smc_gym hover env, got nominal {self.nominal!r}")
         shape = tuple(self.action_space.shape)
         if shape not in ((3,), (4,)):
             raise ConfigError(f"{self.name}: expected a torque (3,) or voltage (4,) action space, got {shape}")
