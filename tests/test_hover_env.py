@@ -289,3 +289,36 @@ def test_render_rgb_array():
     img = env.render()
     assert img.ndim == 3 and img.shape[2] == 3 and img.dtype == np.uint8
     env.close()
+
+
+def test_hooks_on_array_backend_match_scalar():
+    """The hooks a vector env would call, on stacked episodes, equal the scalar ones per column."""
+    from smc_gym.backend import ARRAY, SCALAR
+    from smc_gym.dynamics.integrators import rk4
+    from smc_gym.scenarios import stack
+
+    env = make(scenario="hover_train", mass_time=0.0, motor_off_time=0.0, motor_tau=0.01)
+    eps, xs = [], []
+    for seed in range(4):
+        env.reset(seed=seed)
+        eps.append(env._ep)
+        xs.append(env._x)
+    ep = stack(eps)
+    X = [np.array(c) for c in zip(*xs)]
+    rng = np.random.default_rng(0)
+    U = [rng.uniform(-0.5, 0.5, 4) for _ in range(3)]
+    aux_a = env._init_aux(X, ep, None, ARRAY)
+    t5 = eps[0].push_t0[0] + 0.3  # inside episode 0's first pulse
+    t = np.full(4, t5)
+    ua, aux_a = env._actuate(U, t, aux_a, ep, ARRAY)
+    xa = rk4(env._deriv_fn(ep, ARRAY), t, X, ua, 0.001)
+    da = env._disturbance(t, X, ua, ep, ARRAY)
+    for i in range(4):
+        aux_s = env._init_aux(xs[i], eps[i], None, SCALAR)
+        us, aux_s = env._actuate([u[i] for u in U], t5, aux_s, eps[i], SCALAR)
+        np.testing.assert_allclose([c[i] for c in ua], us, atol=1e-15)
+        np.testing.assert_allclose([c[i] for c in aux_a], aux_s, atol=1e-15)
+        xsn = rk4(env._deriv_fn(eps[i], SCALAR), t5, xs[i], us, 0.001)
+        np.testing.assert_allclose([c[i] for c in xa], xsn, rtol=1e-13, atol=1e-15)
+        np.testing.assert_allclose([c[i] for c in da], env._disturbance(t5, xs[i], us, eps[i], SCALAR), atol=1e-15)
+    assert np.any(da[0] != 0.0) or np.any(da[1] != 0.0) or np.any(da[2] != 0.0)
