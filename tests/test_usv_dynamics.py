@@ -173,7 +173,7 @@ def test_ndot_against_differences_along_the_motion():
         for t, x, tau, ds in samples(8, seed=4):
             f = np.array(dyn.rhs(t, x.tolist(), tau.tolist(), p, ds, 1))
 
-            def N_at(h):
+            def N_at(h, x=x, f=f, p=p):
                 xh = x + h * f  # first-order motion along the true derivative
                 c, s = math.cos(xh[2]), math.sin(xh[2])
                 return np.array(dyn.n_eta(p, c, s, xh[3:].tolist()))

@@ -228,7 +228,7 @@ def test_divergence_ends_all_agents(monkeypatch):
 def test_truncation_at_duration():
     env = usv_formation_v0.parallel_env(duration=0.05)
     env.reset(seed=0)
-    for k in range(5):
+    for _ in range(5):
         obs, rew, term, trunc, infos = env.step({a: np.zeros(3) for a in env.agents})
     assert all(trunc.values()) and env.agents == []
     assert infos["usv_1"]["t"] == pytest.approx(0.05)
@@ -258,6 +258,8 @@ def test_graph_without_spanning_tree_is_a_config_error():
     adj = adjacency_from_edges(4, [("L", 1), (1, 2), (3, 4), (4, 3)])
     with pytest.raises(ConfigError, match=r"not reachable from the leader.*\['usv_3', 'usv_4'\]|\['usv_3', 'usv_4'\].*not reachable"):
         formation_scenario("cut", adj, [(-4, 0, 0), (-8, 0, 0), (-4, 4, 0), (-4, -4, 0)], [0.0] * 24)
+    with pytest.raises(ConfigError, match="at least 2 followers"):
+        formation_scenario("one", ((0, 0), (1, 0)), [(-4, 0, 0)], [0.0] * 6)
     with pytest.raises(ConfigError, match="3x3"):
         formation_scenario("shape", ((0, 0), (1, 0)), [(-4, 0, 0), (-8, 0, 0)], [0.0] * 12)
     with pytest.raises(ConfigError, match="12 entries|6 N = 12"):
