@@ -29,7 +29,13 @@ algo                "PPO", "A2C", "SAC" or "TD3" (default: inferred from the ten
 net_arch            SB3 ``net_arch`` (default: inferred from the tensor shapes)
 activation_fn       "tanh", "relu", "elu", "leaky_relu" (default: the algorithm's default)
 obs_mean, obs_var   VecNormalize statistics as plain lists (optional), with clip_obs, epsilon
+obs_indices         entries of the agent observation the model sees (smc-train ``obs_indices``)
+rescale_action      pure RL: the model acts in [-1, 1], mapped to the env's Box (smc-train's
+                    default ``RescaleAction``); false: it acts in the physical Box itself
 =================== ===========================================================================
+
+A model saved by ``smc-train`` for a pure-RL id therefore needs ``"rescale_action": true``
+in its sidecar (the SB3 zip itself does not say it in plain data).
 """
 
 from __future__ import annotations
@@ -47,7 +53,7 @@ import numpy as np
 MAX_MEMBER_BYTES = 256 * 1024 * 1024  # refuse larger members (zip bombs)
 SIDECAR_KEYS = {
     "env_id", "residual", "base", "base_kwargs", "scale", "agent_period", "base_action_in_obs", "algo",
-    "net_arch", "activation_fn", "obs_mean", "obs_var", "clip_obs", "epsilon",
+    "net_arch", "activation_fn", "obs_mean", "obs_var", "clip_obs", "epsilon", "obs_indices", "rescale_action",
 }
 ALGOS = ("PPO", "A2C", "SAC", "TD3")
 
@@ -154,6 +160,8 @@ class CheckpointSpec:
     obs_var: tuple[float, ...] | None = None
     clip_obs: float = 10.0
     epsilon: float = 1e-8
+    obs_indices: tuple[int, ...] | None = None
+    rescale_action: bool = False
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -202,13 +210,15 @@ def resolve_spec(env_id: str | None, sidecar: dict, where: str) -> CheckpointSpe
     else:
         raise ValueError(f"{where}: unknown env id {given!r}; valid: {sorted(ENVS) + sorted(RESIDUAL_ENVS)}")
     for k in ("residual", "base", "base_kwargs", "agent_period", "base_action_in_obs", "algo", "net_arch",
-              "activation_fn", "clip_obs", "epsilon"):
+              "activation_fn", "clip_obs", "epsilon", "rescale_action"):
         if k in sidecar:
             kw[k] = sidecar[k]
     for k in ("scale", "obs_mean", "obs_var"):
         if k in sidecar and sidecar[k] is not None:
             v = sidecar[k]
             kw[k] = tuple(float(x) for x in (v if isinstance(v, list) else [v]))
+    if sidecar.get("obs_indices") is not None:
+        kw["obs_indices"] = tuple(int(i) for i in sidecar["obs_indices"])
     if kw.get("residual") and not kw.get("base"):
         raise ValueError(f"{where}: a residual checkpoint needs a 'base' controller name in the sidecar")
     if kw.get("algo") is not None and str(kw["algo"]).upper() not in ALGOS:
@@ -272,10 +282,15 @@ def agent_spaces(spec: CheckpointSpec, env):
     m = box.shape[0]
     n = env.observation_space.shape[0]
     if spec.residual:
-        n_obs = n + m if spec.base_action_in_obs else n
-        return (spaces.Box(-np.inf, np.inf, shape=(n_obs,), dtype=np.float64),
-                spaces.Box(-1.0, 1.0, shape=(m,), dtype=np.float32))
-    return env.observation_space, box
+        n = n + m if spec.base_action_in_obs else n
+    if spec.obs_indices is not None:
+        if any(not 0 <= i < n for i in spec.obs_indices):
+            raise ValueError(f"obs_indices {list(spec.obs_indices)} out of range for an observation of size {n}")
+        n = len(spec.obs_indices)
+    obs_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float64)
+    if spec.residual or spec.rescale_action:
+        return obs_space, spaces.Box(-1.0, 1.0, shape=(m,), dtype=np.float32)
+    return (env.observation_space if spec.obs_indices is None else obs_space), box
 
 
 def build_network(weights: dict, spec: CheckpointSpec, env):
@@ -344,6 +359,8 @@ class CheckpointPolicy:
 
     def _agent(self, obs: np.ndarray) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float64)
+        if self.spec.obs_indices is not None:
+            o = o[list(self.spec.obs_indices)]
         if self.mean is not None and self.var is not None:
             o = np.clip((o - self.mean) / np.sqrt(self.var + self.spec.epsilon), -self.spec.clip_obs, self.spec.clip_obs)
         a, _ = self.net.predict(o, deterministic=True)
@@ -352,7 +369,10 @@ class CheckpointPolicy:
     def act(self, obs: np.ndarray) -> np.ndarray:
         if self.base is None:
             if self._k % self.spec.agent_period == 0:
-                self._held = self._agent(obs)
+                a = self._agent(obs)
+                if self.spec.rescale_action:
+                    a = self.low + (np.clip(a, -1.0, 1.0) + 1.0) * 0.5 * (self.high - self.low)
+                self._held = a
             self._k += 1
             return self._held.copy()
         u_base = np.asarray(self.base.act(obs), dtype=np.float64)

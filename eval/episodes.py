@@ -41,6 +41,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import sys
 import time
 import traceback
 from dataclasses import dataclass, field
@@ -340,6 +341,8 @@ def run_episode(task: EpisodeTask) -> dict:
     try:
         env = make_env(task)
         policy = make_entry_policy(task, env)
+        if "torch" in sys.modules:  # one intra-op thread per worker: same numbers, no oversubscription
+            sys.modules["torch"].set_num_threads(1)
         keys = tuple(proto.info_keys) + (("formation_error",) if proto.error_source == "formation_error" else ())
         traj = rollout(env, policy, seed=task.seed, info_keys=keys)
         scenario = get_scenario(task.scenario, proto.plant)

@@ -25,6 +25,7 @@ import math
 import multiprocessing as mp
 import os
 import subprocess
+import sys
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -134,10 +135,10 @@ def plan_env(proto: EnvProtocol, cfg: LeaderboardConfig, user_entries: list) -> 
             for s in have:
                 plan.scenario_versions[s] = str(get_scenario(s, proto.plant).version)
                 plan.stochastic[s], _ = _probe_env(proto, s)
-                if cfg.quick:
-                    n = 1
-                elif cfg.episodes is not None:
+                if cfg.episodes is not None:
                     n = cfg.episodes
+                elif cfg.quick:
+                    n = 1
                 else:
                     n = proto.default_episodes(suite)
                 plan.seeds[(suite, s)] = suite_seeds(proto.env_id, suite, n if plan.stochastic[s] else 1)
@@ -185,12 +186,8 @@ def worker_init() -> None:
     os.environ.setdefault("MKL_NUM_THREADS", "1")
     os.environ.setdefault("MPLBACKEND", "Agg")
     warnings.filterwarnings("ignore")
-    try:
-        import torch
-
-        torch.set_num_threads(1)
-    except ImportError:  # pragma: no cover - torch is a dependency
-        pass
+    if "torch" in sys.modules:  # else run_episode sets it once a learned policy imports torch
+        sys.modules["torch"].set_num_threads(1)
 
 
 def _cost(task: EpisodeTask) -> float:
@@ -456,7 +453,6 @@ def run_leaderboard(cfg: LeaderboardConfig, progress: bool = True) -> Leaderboar
     header = {
         "package_version": fp["version"],
         "commit": fp["commit"],
-        "uncommitted_changes": fp["tree"] or "none",
         "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M:%S UTC"),
         "wall_time_s": None,  # filled by the report writer
         "suite": cfg.suite,

@@ -154,7 +154,6 @@ def md_text(header: dict, envs: dict) -> str:
     rows = [
         ("package version (smc_gym.__version__)", h["package_version"]),
         ("git commit", h["commit"]),
-        ("uncommitted changes (hash of git diff)", h["uncommitted_changes"]),
         ("suite", h["suite"]),
         ("episodes per stochastic scenario", eps + (" (quick: 1, shortened horizons)" if h.get("quick") else "")),
         ("paper seeds", f"{PAPER_SEED_BASE} + i"),
