@@ -228,3 +228,21 @@ def test_disturbance_readings():
     np.testing.assert_allclose(dyn.delta_d(u, v, r, 2), [60.0, 0.0, -0.6], atol=1e-12)
     np.testing.assert_allclose(dyn.delta_d(u, v, r, 0), [0.0, 0.0, 0.0])
     assert dyn.DELTAD_MODES == ("vector", "diag-matrix", "off")
+
+
+def test_make_rhs_equals_rhs_and_shares_tau_w_cache():
+    import numpy as np
+
+    from smc_gym.dynamics import usv as dyn
+
+    rng = np.random.default_rng(4)
+    p = dyn.USVParams()
+    for dmode in (0, 1, 2):
+        f = dyn.make_rhs(p, 1.3, dmode)
+        for _ in range(20):
+            x = rng.normal(size=6).tolist()
+            tau = (rng.normal(size=3) * 100).tolist()
+            t = float(rng.uniform(0, 30))
+            np.testing.assert_allclose(f(t, x, tau), dyn.rhs(t, x, tau, p, 1.3, dmode), rtol=1e-14, atol=1e-12)
+            np.testing.assert_allclose(f(t, x, tau), dyn.rhs(t, x, tau, p, 1.3, dmode), rtol=1e-14, atol=1e-12)
+        assert len(f.cache) == 20  # one tau_w per distinct time

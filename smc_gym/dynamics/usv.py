@@ -27,6 +27,8 @@ from __future__ import annotations
 import functools
 from dataclasses import dataclass
 
+import math
+
 from smc_gym.backend import SCALAR
 
 DELTAD_MODES = ("vector", "diag-matrix", "off")
@@ -138,6 +140,52 @@ def rhs(t, x, tau, p: USVParams, ds: float = 1.0, dmode: int = 1, xp=SCALAR, tp=
         i22 * f1 + i23 * f2,
         i32 * f1 + i33 * f2,
     )
+
+
+def make_rhs(p: USVParams, ds: float = 1.0, dmode: int = 1):
+    """:func:`rhs` (SCALAR backend) with the parameters bound once and tau_w(t) memoised.
+
+    tau_w depends on t only and is the same for every follower, while RK4 evaluates it 40
+    times per follower per control step at only 2 n_sub + 1 distinct stage times: the
+    returned ``f(t, x, tau)`` keeps those values in ``f.cache`` (a dict keyed by the stage
+    time, cleared by the env at every control step), so all followers share them. Equals
+    ``rhs(t, x, tau, p, ds, dmode)`` (a test checks it).
+    """
+    sin, cos = math.sin, math.cos
+    m11, m22, m_avg = p.m11, p.m22, p.m_avg
+    d11, d22, d23, d32, d33 = p.d11, p.d22, p.d23, p.d32, p.d33
+    i22, i23, i32, i33 = p.minv_block
+    inv_m11 = 1.0 / m11
+    cache: dict = {}
+
+    def f(t, x, tau):
+        _, _, psi, u, v, r = x
+        w = cache.get(t)
+        if w is None:
+            w = cache[t] = (
+                ds * (100.0 + 50.0 * sin(0.02 * t) * cos(t)),
+                ds * (200.0 + 50.0 * sin(0.03 * t) * cos(0.8 * t)),
+                ds * (50.0 * cos(0.01 * t)),
+            )
+        c, s = cos(psi), sin(psi)
+        k = m22 * v + m_avg * r
+        f0 = tau[0] + w[0] + k * r - d11 * u
+        f1 = tau[1] + w[1] - m11 * u * r - d22 * v - d23 * r
+        f2 = tau[2] + w[2] - k * u + m11 * u * v - d32 * v - d33 * r
+        if dmode:
+            v2 = v * v
+            e0 = 20.0 - 0.3 * u * v2 + 0.4 * v2 * r
+            e1 = 0.1 * u * v
+            e2 = 0.2 * u * r * r + 0.3 * u * r * v2 * v
+            if dmode == 2:
+                e0, e1, e2 = e0 * u, e1 * v, e2 * r
+            f0 = f0 - ds * e0
+            f1 = f1 - ds * e1
+            f2 = f2 - ds * e2
+        return (c * u - s * v, s * u + c * v, r, f0 * inv_m11, i22 * f1 + i23 * f2, i32 * f1 + i33 * f2)
+
+    f.cache = cache
+    return f
 
 
 def accel(c, s, nudot, nu) -> list:

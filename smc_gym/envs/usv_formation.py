@@ -296,6 +296,8 @@ class USVFormationParallelEnv(ParallelEnv):
 
     # ------------------------------------------------------------------------ dynamics
     def _deriv_fn(self, ep: USVEpisode, xp):
+        if xp is SCALAR:
+            return dyn.make_rhs(self._true, ep.disturbance_scale, ep.deltad_mode)
         p, ds, dm, rhs = self._true, ep.disturbance_scale, ep.deltad_mode, dyn.rhs
 
         def f(t, x, u):
@@ -340,6 +342,9 @@ class USVFormationParallelEnv(ParallelEnv):
             raise gym.error.ResetNeeded(f"{self.env_id}: no live agents; call reset() before step()")
         us = self._check_actions(actions)
         t0 = self._t
+        cache = getattr(self._f, "cache", None)
+        if cache is not None:
+            cache.clear()  # tau_w at this step's stage times, shared by the followers
         x_new = [rk4(self._f, t0, x, u, self.dt, self.substeps) for x, u in zip(self._x, us)]
         self._k += 1
         t1 = self._k * self.dt
