@@ -123,6 +123,46 @@ def peer_vector(n_envs: int, seconds: float, repeats: int) -> float:
     return _rate(run, seconds, repeats)
 
 
+def usv_fleet(n: int):
+    """A chain formation of n followers behind the leader (each hears the leader and its predecessor)."""
+    from smc_gym.scenarios.usv import formation_scenario
+
+    A = [[0.0] * (n + 1) for _ in range(n + 1)]
+    for i in range(1, n + 1):
+        A[i][0] = 1.0
+        if i > 1:
+            A[i][i - 1] = 1.0
+    offsets = [(-4.0 * i, 4.0 * (1 if i % 2 else -1), 0.0) for i in range(1, n + 1)]
+    x0 = [(-4.0 * i + 1.0, 3.0 + 2.0 * (1 if i % 2 else -1), 0.0, 0.0, 0.0, 0.0) for i in range(1, n + 1)]
+    return formation_scenario(f"bench_chain{n}", A, offsets, x0)
+
+
+def usv_parallel_rate(n: int, with_policy: bool, seconds: float, repeats: int) -> float:
+    """PettingZoo parallel env steps/s (one step = all n followers) for a chain of n followers."""
+    from smc_gym.envs import usv_formation_v0
+
+    env = usv_formation_v0.parallel_env(scenario=usv_fleet(n))
+    obs, _ = env.reset(seed=0)
+    pols = {a: agents.make_policy("usv/asofntsmc", env, agent=a) for a in env.possible_agents} if with_policy else None
+    zero = {a: np.zeros(3) for a in env.possible_agents}
+    state = {"obs": obs}
+
+    def run(k):
+        obs = state["obs"]
+        for _ in range(k):
+            act = {a: pols[a].act(obs[a]) for a in env.agents} if pols else {a: zero[a] for a in env.agents}
+            obs, r, te, tr, _ = env.step(act)
+            if not env.agents:
+                obs, _ = env.reset()
+                if pols:
+                    for p in pols.values():
+                        p.reset()
+        state["obs"] = obs
+        return k
+
+    return _rate(run, seconds, repeats)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--seconds", type=float, default=1.0)
@@ -138,7 +178,7 @@ def main(argv=None) -> int:
     peer1 = peer_single(s, r)
     peerN = peer_vector(1024, s, r)
     rows = []
-    envs = args.envs or [e for e in smc_gym.ENVS]
+    envs = [e for e in (args.envs or smc_gym.ENVS) if e in smc_gym.ENVS]
     for env_id in envs:
         try:
             gym.make(env_id).close()
@@ -155,6 +195,14 @@ def main(argv=None) -> int:
                 row[f"N={n}"] = vector_rate(env_id, n, None, s, r)
                 row[f"N={n}+baseline"] = vector_rate(env_id, n, pol, s, r)
         rows.append(row)
+    usv_rows = []
+    if args.envs is None or "usv_formation_v0" in (args.envs or []):
+        for n in (2, 10):
+            try:
+                usv_rows.append({"followers": n, "env": usv_parallel_rate(n, False, s, r),
+                                 "env+baseline": usv_parallel_rate(n, True, s, r)})
+            except Exception as exc:  # noqa: BLE001 - report and continue
+                usv_rows.append({"followers": n, "error": f"{type(exc).__name__}: {exc}"})
     meta = {
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
         "python": platform.python_version(),
@@ -188,11 +236,20 @@ def main(argv=None) -> int:
             a, b = row[f"N={n}"], row[f"N={n}+baseline"]
             cells += [f"{a:,.0f} ({a / peerN:.3f})", f"{b:,.0f} ({b / peerN:.3f})"]
         lines.append(f"| {row['env']} | " + " | ".join(cells) + " |")
+    if usv_rows:
+        lines += ["", "PettingZoo USV parallel env (steps/s, one step = every follower; ratio to CartPole-v1):", "",
+                  "| followers | env | ratio | env + ASOFNTSMC per follower | ratio |", "| ---: | ---: | ---: | ---: | ---: |"]
+        for u in usv_rows:
+            if "error" in u:
+                lines.append(f"| {u['followers']} | error: {u['error']} | | | |")
+            else:
+                lines.append(f"| {u['followers']} | {u['env']:,.0f} | {u['env'] / peer1:.3f} | "
+                             f"{u['env+baseline']:,.0f} | {u['env+baseline'] / peer1:.3f} |")
     text = "\n".join(lines) + "\n"
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
-    out.with_suffix(".json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=2) + "\n")
+    out.with_suffix(".json").write_text(json.dumps({"meta": meta, "rows": rows, "usv_parallel": usv_rows}, indent=2) + "\n")
     print(text)
     return 0
 
