@@ -148,3 +148,39 @@ def test_cli_smoke_run_writes_loadable_run_folder(tmp_path):
     # a second run into the same folder is refused (resume instead)
     p2 = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=120)
     assert p2.returncode != 0 and "--resume" in p2.stderr
+
+
+def test_usv_residual_parallel_zero_residual_is_base_and_vec_env_builds():
+    pytest.importorskip("supersuit")
+    import agents
+    from smc_gym.envs import usv_formation_v0
+    from train import multiagent
+
+    par = usv_formation_v0.parallel_env(scenario="usv_paper_ex1")
+    res = multiagent.ResidualParallelEnv(usv_formation_v0.parallel_env(scenario="usv_paper_ex1"))
+    base = {a: agents.make_policy("usv/asofntsmc", par, agent=a) for a in par.possible_agents}
+    obs, _ = par.reset(seed=4)
+    robs, _ = res.reset(seed=4)
+    for p in base.values():
+        p.reset()
+    for _ in range(25):
+        obs, _, _, _, infos = par.step({a: base[a].act(obs[a]) for a in obs})
+        robs, _, _, _, rinfos = res.step({a: np.zeros(3, np.float32) for a in robs})
+        for a in obs:
+            np.testing.assert_array_equal(rinfos[a]["state"], infos[a]["state"])
+            np.testing.assert_array_equal(robs[a][: obs[a].shape[0]], obs[a])
+    assert robs["usv_1"].shape == (obs["usv_1"].shape[0] + 3,)
+    # residual actions are scaled per vessel and clipped to the actuator box
+    u_b = res._u_base["usv_1"].copy()
+    _, _, _, _, rinfos = res.step({a: np.ones(3, np.float32) for a in res.agents})
+    np.testing.assert_allclose(rinfos["usv_1"]["control"], np.clip(u_b + np.array(multiagent.USV_SCALE), res._low, res._high))
+    spec = runner.resolve_env("usv_formation_v0", None)
+    run, _ = split_config(resolve_config("usv_formation_v0", "ppo"))
+    venv = multiagent.make_multiagent_vec_env(spec, run, seed=0, n_envs=2, vec="dummy")
+    assert venv.num_envs == 2 * len(par.possible_agents)  # one entry per follower per formation
+    venv.seed(0)
+    o = venv.reset()
+    assert o.shape == (venv.num_envs, robs["usv_1"].shape[0])
+    o, r, d, i = venv.step(np.zeros((venv.num_envs, 3), np.float32))
+    assert np.isfinite(r).all()
+    venv.close()

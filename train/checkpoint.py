@@ -151,7 +151,7 @@ def save_checkpoint(model: Any, run_dir: str | Path, extra: dict[str, Any] | Non
     if env is not None:
         try:
             seed_states = env.env_method("get_seed_state")
-        except AttributeError:
+        except Exception:  # noqa: BLE001 - a vec env without env_method (SuperSuit): seeds restart
             seed_states = None
     state = {"num_timesteps": step, "files": files, "rng": rng_state(), "seed_states": seed_states}
     state.update(extra or {})
@@ -204,7 +204,7 @@ def load_checkpoint(algo_cls: Any, ckpt: str | Path, env: Any, device: str = "cp
         try:
             for i, s in enumerate(state["seed_states"]):
                 env.env_method("set_seed_state", s, indices=[i])
-        except AttributeError:
+        except Exception:  # noqa: BLE001 - a vec env without env_method (SuperSuit): seeds restart
             pass
     return model, state
 

@@ -53,7 +53,8 @@ class TrainArgs:
     checkpoint_freq: int = 50_000
     """Checkpoint every this many timesteps (0: only at the end / on signal)."""
     resume: str | None = None
-    """Continue this run folder from its last checkpoint until its requested total (no other flag needed)."""
+    """Continue this run folder from its last checkpoint until its requested total (no other flag needed;
+    ``--timesteps`` with it sets a new total, recorded in the run)."""
     threads: int = 1
     """torch threads (keep 1 on a shared 2-core machine)."""
     progress: bool = True
@@ -108,6 +109,8 @@ def main(argv: list[str] | None = None) -> int:
     cmd = ["smc-train", *argv]
     if args.resume is not None:
         over = {k: getattr(args, k) for k in ("progress", "vec", "threads")}
+        if args.timesteps is not None:
+            over["timesteps"] = args.timesteps  # extend the run to a new total
         run_dir, code = runner.resume(args.resume, argv=cmd, overrides=over)
     else:
         d = dataclasses.asdict(args)

@@ -222,7 +222,10 @@ def plant_of(env_id: str) -> str:
 def resolve_env(env_id: str, base: str | None) -> dict[str, Any]:
     """What to build for ``--env`` (and ``--base``): residual, pure RL, or multi-agent residual."""
     if env_id in MULTIAGENT_IDS:
-        return {"kind": "multiagent", "env_id": env_id, "base": base or "usv/asofntsmc"}
+        from train.multiagent import USV_SCALE
+
+        return {"kind": "multiagent", "env_id": env_id, "base": base or "usv/asofntsmc",
+                "scale": list(USV_SCALE), "agent_period": 1}
     if env_id in smc_gym.RESIDUAL_ENVS:
         base_id, default_base, scale, period = smc_gym.RESIDUAL_ENVS[env_id]
         return {"kind": "residual", "env_id": env_id, "base_id": base_id, "base": base or default_base,
@@ -564,9 +567,18 @@ def resume(run_dir: str | Path, argv: list[str] | None = None, overrides: dict[s
     except FileNotFoundError as exc:
         raise ConfigError(f"{run_dir} is not a run folder (no run.json/config.yml)") from exc
     args = dict(meta["args"])
-    args.update(overrides or {})
-    meta["resumes"].append({"at": _now(), "command": " ".join(argv if argv is not None else sys.argv),
-                            "from_checkpoint": None, "from_timesteps": None})
+    overrides = dict(overrides or {})
+    new_total = overrides.pop("timesteps", None)
+    args.update(overrides)
+    rec = {"at": _now(), "command": " ".join(argv if argv is not None else sys.argv),
+           "from_checkpoint": None, "from_timesteps": None}
+    if new_total is not None and int(new_total) != int(cfg["n_timesteps"]):
+        # extend (or shorten) the run: the new total is recorded in config.yml and here
+        rec["target_timesteps"] = {"old": int(cfg["n_timesteps"]), "new": int(new_total)}
+        cfg["n_timesteps"] = int(new_total)
+        meta["target_timesteps"] = int(new_total)
+        dump_yaml(cfg, run_dir / "config.yml")
+    meta["resumes"].append(rec)
     return run_dir, _run_segment(run_dir, meta, cfg, args, resume=True)
 
 
@@ -599,7 +611,12 @@ def _run_segment(run_dir: Path, meta: dict[str, Any], cfg: dict[str, Any], args:
             model = build_model(algo, algo_kw, run, venv, seed, tb)
         ck.atomic_write_json(run_dir / "run.json", meta)
         target = int(cfg["n_timesteps"])
-        evaluator = Evaluator(spec, run)
+        if spec["kind"] == "multiagent":
+            from train.multiagent import MultiAgentEvaluator
+
+            evaluator = MultiAgentEvaluator(spec, run)
+        else:
+            evaluator = Evaluator(spec, run)
         elapsed_before = float(meta.get("wall_time_s", 0.0))
 
         def extra() -> dict[str, Any]:

@@ -1,0 +1,255 @@
+"""Parameter-shared residual training over every USV follower (``smc-train --env usv_formation_v0``).
+
+:class:`ResidualParallelEnv` is the parallel analogue of :class:`smc_gym.wrappers.ResidualSMC`:
+one base controller per follower (``agents.make_policy(base, par_env, agent=a)``), called
+every control step on that follower's observation; the agent of follower ``a`` acts in
+``Box(-1, 1, (3,))`` every ``agent_period`` control steps and the applied control is
+``clip(u_base_a + scale * a_a)``. Its observation is the follower's observation plus
+``u_base_a / tau_max``. A zero residual reproduces the base controllers exactly.
+
+For SB3 the parallel env becomes a VecEnv with one entry per follower (SuperSuit
+``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1(..., base_class="stable_baselines3")``),
+so one policy is trained on every follower's experience (parameter sharing). ``n_envs``
+copies of the formation are concatenated. Training episodes are reset with seeds drawn from
+``train_seed_range`` (as in :mod:`train.runner`).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium import spaces
+
+try:  # pettingzoo is a core dependency; keep the import error readable
+    from pettingzoo import ParallelEnv
+except ImportError as exc:  # pragma: no cover
+    raise ImportError("train.multiagent needs pettingzoo (pip install pettingzoo)") from exc
+
+USV_SCALE = (200.0, 200.0, 50.0)  # N, N, N m per follower (as smc_gym/USVFormationResidual-v0)
+
+
+class ResidualParallelEnv(ParallelEnv):
+    """Residual wrapper over a PettingZoo parallel env; see the module docstring."""
+
+    metadata = {"name": "usv_formation_residual_v0", "render_modes": [], "is_parallelizable": True}
+
+    def __init__(
+        self,
+        par_env: Any,
+        base: str = "usv/asofntsmc",
+        scale: Any = USV_SCALE,
+        agent_period: int = 1,
+        base_action_in_obs: bool = True,
+        seed_range: tuple[int, int] | None = None,
+        seed: int | None = None,
+        chatter_coef: float = 0.0,
+    ) -> None:
+        import agents
+
+        self.par = par_env
+        self.possible_agents = list(par_env.possible_agents)
+        self.agents: list[str] = []
+        self.base_name = base
+        self.base = {a: agents.make_policy(base, par_env, agent=a) for a in self.possible_agents}
+        a0 = self.possible_agents[0]
+        box = par_env.action_space(a0)
+        self._low, self._high = np.asarray(box.low, np.float64), np.asarray(box.high, np.float64)
+        self.scale = np.broadcast_to(np.asarray(scale, np.float64), self._high.shape).copy()
+        if int(agent_period) != agent_period or agent_period < 1:
+            raise ValueError(f"agent_period must be an integer >= 1, got {agent_period!r}")
+        self.agent_period = int(agent_period)
+        self.base_action_in_obs = bool(base_action_in_obs)
+        n = par_env.observation_space(a0).shape[0] + (self._high.shape[0] if base_action_in_obs else 0)
+        self._obs_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float64)
+        self._act_space = spaces.Box(-1.0, 1.0, shape=self._high.shape, dtype=np.float32)
+        self.seed_range = seed_range
+        self._seed_rng = np.random.default_rng(seed)
+        self.chatter_coef = float(chatter_coef)
+        self._u_base: dict[str, np.ndarray] = {}
+        self._u_prev: dict[str, np.ndarray] = {}
+        self.render_mode = None
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self._obs_space
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self._act_space
+
+    @property
+    def unwrapped(self):
+        return self.par
+
+    def state(self) -> np.ndarray:
+        return self.par.state()
+
+    def _agent_obs(self, obs: dict) -> dict:
+        if not self.base_action_in_obs:
+            return obs
+        return {a: np.concatenate([o, self._u_base[a] / self._high]) for a, o in obs.items()}
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if self.seed_range is not None:
+            if seed is not None:
+                self._seed_rng = np.random.default_rng(seed)
+            seed = int(self._seed_rng.integers(*self.seed_range))
+        obs, infos = self.par.reset(seed=seed, options=options)
+        self.agents = list(self.par.agents)
+        self._u_prev = {}
+        for a in self.possible_agents:
+            self.base[a].reset()
+        self._u_base = {a: np.asarray(self.base[a].act(obs[a]), np.float64) for a in obs}
+        for a in infos:
+            infos[a]["episode_seed"] = seed
+        return self._agent_obs(obs), infos
+
+    def step(self, actions: dict):
+        delta = {a: self.scale * np.clip(np.asarray(actions[a], np.float64), -1.0, 1.0) for a in self.agents}
+        total = dict.fromkeys(self.agents, 0.0)
+        for _ in range(self.agent_period):
+            u = {a: np.minimum(np.maximum(self._u_base[a] + delta[a], self._low), self._high) for a in self.agents}
+            obs, rew, term, trunc, infos = self.par.step(u)
+            for a, r in rew.items():
+                total[a] = total.get(a, 0.0) + float(r)
+            for a in obs:
+                self._u_base[a] = np.asarray(self.base[a].act(obs[a]), np.float64)
+                infos[a]["base_action"] = self._u_base[a].copy()
+            if not self.par.agents:
+                break
+        if self.chatter_coef > 0:
+            for a in total:
+                c = np.asarray(infos[a]["control"], np.float64)
+                if a in self._u_prev:
+                    total[a] -= self.chatter_coef * float(np.sum(np.abs(c - self._u_prev[a]) / self._high))
+                self._u_prev[a] = c
+        self.agents = list(self.par.agents)
+        return self._agent_obs(obs), total, term, trunc, infos
+
+    def close(self) -> None:
+        self.par.close()
+
+    # episode-seed generator state, for checkpoints
+    def get_seed_state(self) -> dict:
+        return self._seed_rng.bit_generator.state
+
+    def set_seed_state(self, state: dict) -> None:
+        self._seed_rng.bit_generator.state = state
+
+
+def make_residual_parallel(spec: dict[str, Any], run: dict[str, Any], scenario: str | None, training: bool,
+                           seed: int | None = None) -> ResidualParallelEnv:
+    from smc_gym.envs import usv_formation_v0
+
+    kw = dict(run.get("env_kwargs") or {})
+    if scenario is not None:
+        kw["scenario"] = scenario
+    par = usv_formation_v0.parallel_env(**kw)
+    return ResidualParallelEnv(
+        par, base=spec["base"], scale=spec.get("scale") or USV_SCALE, agent_period=int(spec.get("agent_period", 1)),
+        seed_range=tuple(run.get("train_seed_range") or (0, 900)) if training else None, seed=seed,
+        chatter_coef=float(run.get("chatter_coef") or 0.0) if training else 0.0,
+    )
+
+
+def make_multiagent_vec_env(spec: dict[str, Any], run: dict[str, Any], seed: int, n_envs: int, vec: str):
+    """SB3 VecEnv with one entry per follower of ``n_envs`` formations (parameter sharing)."""
+    import supersuit as ss
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    spec.setdefault("scale", list(USV_SCALE))
+    spec.setdefault("agent_period", 1)
+    scen = (run.get("train_scenarios") or [None])[0]
+    par = make_residual_parallel(spec, run, scen, training=True, seed=int(seed))
+    venv = ss.pettingzoo_env_to_vec_env_v1(par)
+    num_cpus = 0 if vec == "dummy" else min(2, n_envs)
+    venv = ss.concat_vec_envs_v1(venv, int(n_envs), num_cpus=num_cpus, base_class="stable_baselines3")
+    return VecMonitor(_Seedable(venv))
+
+
+def _seedable_cls():
+    from stable_baselines3.common.vec_env import VecEnvWrapper
+
+    class Seedable(VecEnvWrapper):
+        """SuperSuit's SB3 wrapper has no ``seed()`` (SB3 calls it): keep the seed for the next reset."""
+
+        def __init__(self, venv) -> None:
+            super().__init__(venv)
+            self._seed: int | None = None
+
+        def seed(self, seed: int | None = None):
+            self._seed = seed
+            return [seed] * self.num_envs
+
+        def reset(self):
+            seed, self._seed = self._seed, None
+            if seed is None:
+                return self.venv.reset()
+            # SuperSuit's SB3VecEnvWrapper.reset(seed) calls its missing seed(): go one level down
+            obs, self.venv.reset_infos = self.venv.venv.reset(seed=seed)
+            return obs
+
+        def step_wait(self):
+            return self.venv.step_wait()
+
+    return Seedable
+
+
+def _Seedable(venv):  # noqa: N802 - a class built lazily (SB3 imported on use)
+    return _seedable_cls()(venv)
+
+
+class MultiAgentEvaluator:
+    """Deterministic shared policy on every follower over the fixed (scenario, seed) plan.
+
+    ``return``: sum over followers of the env reward; ``iae``: sum over followers and axes of
+    dt |eta_i - (eta_L + E_iL)|; ``ci``: sum over followers of sum|tau_k - tau_(k-1)| / T.
+    """
+
+    def __init__(self, spec: dict[str, Any], run: dict[str, Any]) -> None:
+        from train.runner import eval_plan
+
+        self.plan = eval_plan(run)
+        self.envs = {sc: make_residual_parallel(spec, run, sc, training=False) for sc, _ in self.plan}
+
+    def episode(self, env: ResidualParallelEnv, predict, seed: int) -> dict[str, Any]:
+        obs, infos = env.reset(seed=seed)
+        ret = iae = tv = 0.0
+        t_end, u_prev = 0.0, {}
+        n = 0
+        diverged = False
+        while env.agents:
+            names = list(obs)
+            acts = predict(np.stack([obs[a] for a in names]))
+            obs, rew, term, trunc, infos = env.step({a: acts[i] for i, a in enumerate(names)})
+            n += 1
+            t = float(next(iter(infos.values()))["t"])
+            for a, inf in infos.items():
+                ret += float(rew.get(a, 0.0))
+                e = np.asarray(inf["state"])[:3] - np.asarray(inf["reference"])
+                iae += float(np.sum(np.abs(e))) * (t - t_end)
+                u = np.asarray(inf["control"], np.float64)
+                if a in u_prev:
+                    tv += float(np.sum(np.abs(u - u_prev[a])))
+                u_prev[a] = u
+                diverged |= bool(inf.get("diverged", False))
+            t_end = t
+        return {"return": ret, "iae": iae, "ci": tv / max(t_end, 1e-12), "steps": n, "diverged": diverged}
+
+    def __call__(self, model: Any) -> dict[str, Any]:
+        from train.checkpoint import _vecnormalize
+
+        vn = _vecnormalize(model.get_env())
+
+        def predict(o):
+            a, _ = model.predict(vn.normalize_obs(o) if vn is not None else o, deterministic=True)
+            return a
+
+        rows = []
+        for sc, seed in self.plan:
+            m = self.episode(self.envs[sc], predict, seed)
+            m.update(scenario=sc, seed=seed)
+            rows.append(m)
+        out = {k: float(np.mean([r[k] for r in rows])) for k in ("return", "iae", "ci")}
+        out["return_std"] = float(np.std([r["return"] for r in rows]))
+        out["episodes"] = rows
+        return out
