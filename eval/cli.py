@@ -16,13 +16,13 @@ class LeaderboardArgs:
     """Env ids or plant names to evaluate (default: every env that can be made)."""
     episodes: int | None = None
     """Episodes (seeds) per stochastic scenario; deterministic scenarios always run once
-    (default: each protocol's own count)."""
+    (default: each protocol's own count; 1 with --quick)."""
     suite: str = "all"
     """Which scenarios: "paper" (the spec's paper scenarios), "heldout" (randomised, held-out
     seeds 100000+i) or "all"."""
     policy: list[str] = field(default_factory=list)
-    """User checkpoints NAME=PATH[:ENV_ID] (SB3 zip, loaded without running code; ENV_ID may be
-    a ...Residual-v0 id; more settings from a plain-JSON sidecar <zip>.json)."""
+    """User checkpoints NAME=PATH[:ENV_ID], one or more (SB3 zip, loaded without running code;
+    ENV_ID may be a ...Residual-v0 id; more settings from a plain-JSON sidecar <zip>.json)."""
     out: str = "results/leaderboard"
     """Output directory (leaderboard.md/.csv/.json, plots/, cache/)."""
     quick: bool = False
@@ -63,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
         elif f.name in ("envs",):
             lb.add_argument(flag, nargs="+", default=[], help=h)
         elif f.name == "policy":
-            lb.add_argument(flag, action="append", default=[], metavar="NAME=PATH[:ENV_ID]", help=h)
+            lb.add_argument(flag, action="extend", nargs="+", default=[], metavar="NAME=PATH[:ENV_ID]", help=h)
         elif f.name in ("episodes", "workers"):
             lb.add_argument(flag, type=int, default=None, help=h)
         elif f.name == "suite":
@@ -75,9 +75,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def print_tables(result, console=None) -> None:
     from rich.console import Console
-    from rich.table import Table
-
     from rich.markup import escape
+    from rich.table import Table
 
     from eval.report import _md, short_names
 

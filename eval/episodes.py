@@ -317,7 +317,21 @@ def _trace(traj, proto: EnvProtocol, env) -> dict:
     stride = max(1, int(math.ceil((K + 1) / TRACE_POINTS)))
     idx = np.arange(0, K + 1, stride)
     uidx = idx[idx < K]
+    base = env.unwrapped
+    m = u.shape[1]
+    if proto.error_source == "formation_error":
+        yunits = ["m", "m", "rad"] * (len(names) // 3)
+        unames = [f"tau_{c}{i + 1} [{un}]" for i in range(m // 3) for c, un in (("u", "N"), ("v", "N"), ("r", "N m"))]
+    else:
+        yunits = [proto.error_unit] * len(names)
+        if proto.control_key == "voltage":
+            unames = [f"V{c + 1} [V]" for c in range(m)]
+        else:
+            acts = tuple(getattr(base, "action_names", ()) or ())
+            unames = list(acts) if len(acts) == m else [f"u{c + 1} [{proto.control_unit}]" for c in range(m)]
     return {
+        "ylabels": [f"{n} [{un}]" for n, un in zip(names, yunits)],
+        "ulabels": unames,
         "t": np.round(traj.t[idx], 9).tolist(),
         "y": y[idx].tolist(),
         "r": r[idx].tolist(),

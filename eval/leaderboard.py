@@ -19,6 +19,7 @@ the episodes that completed.
 from __future__ import annotations
 
 import concurrent.futures as cf
+import dataclasses
 import hashlib
 import json
 import math
@@ -65,12 +66,16 @@ def _git(*args: str) -> str | None:
 
 def code_fingerprint() -> dict:
     """Package version, git commit ("unknown" outside git) and a hash of uncommitted changes
-    to tracked files (so a cache never serves results of different code as current)."""
+    to tracked files (so a cache never serves results of different code as current).
+
+    ``SMC_EVAL_COMMIT`` in the environment replaces both (the tests pin it, because other
+    people commit to the same checkout while they run)."""
     import smc_gym
 
-    head = _git("rev-parse", "HEAD")
+    pinned = os.environ.get("SMC_EVAL_COMMIT")  # pins the code identity (tests in a live checkout)
+    head = pinned or _git("rev-parse", "HEAD")
     commit = head.strip() if head else "unknown"
-    diff = _git("diff", "HEAD", "--", "smc_gym", "agents", "eval") if head else None
+    diff = _git("diff", "HEAD", "--", "smc_gym", "agents", "eval") if head and not pinned else None
     dirty = hashlib.sha256(diff.encode()).hexdigest()[:16] if diff else ""
     return {"version": smc_gym.__version__, "commit": commit, "tree": dirty}
 
@@ -276,7 +281,7 @@ def execute(
                 try:
                     res = fut.result()
                 except Exception as exc:  # noqa: BLE001 - a crashed worker is that episode's failure
-                    res = {"key": t.key(), "task": t.__dict__ | {"source": t.source}, "status": "error",
+                    res = {"key": t.key(), "task": dataclasses.asdict(t), "status": "error",
                            "error": f"worker crashed: {type(exc).__name__}: {exc}"[:400], "metrics": {}, "trace": None}
                 store(out, res)
                 results[res["key"]] = res
@@ -428,7 +433,13 @@ def run_leaderboard(cfg: LeaderboardConfig, progress: bool = True) -> Leaderboar
 
     bar = None
     if progress:
-        from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeElapsedColumn
+        from rich.progress import (
+            BarColumn,
+            MofNCompleteColumn,
+            Progress,
+            TextColumn,
+            TimeElapsedColumn,
+        )
 
         bar = Progress(TextColumn("[bold]leaderboard"), BarColumn(), MofNCompleteColumn(), TimeElapsedColumn(),
                        TextColumn("{task.description}"), transient=False)

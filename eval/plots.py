@@ -52,15 +52,17 @@ def responses_figure(env: dict):
             u = u.reshape(u.shape[0], -1)
             for c in range(min(n_u, u.shape[1])):
                 axes[n_y + c].plot(tu, u[:, c], color=col, lw=0.7)
-    for c, nm in enumerate(names):
-        axes[c].set_ylabel(f"{nm} [{eu}]", fontsize=8)
+    ylabels = first.get("ylabels") or [f"{nm} [{eu}]" for nm in names]
+    ulabels = first.get("ulabels") or [f"u{c + 1} [{cu}]" for c in range(n_u)]
+    for c in range(n_y):
+        axes[c].set_ylabel(ylabels[c], fontsize=8)
     for c in range(n_u):
-        axes[n_y + c].set_ylabel(f"u{c + 1} [{cu}]", fontsize=8)
+        axes[n_y + c].set_ylabel(ulabels[c], fontsize=8)
     axes[0].legend(loc="upper right", fontsize=7, ncol=2)
     axes[-1].set_xlabel("t [s]")
     sc = first.get("scenario", "")
     fig.suptitle(f"{env['env_id']}: responses on {sc} (seed {first.get('seed', '')})", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 1 - 0.35 / fig.get_figheight()))
     return fig
 
 
@@ -95,7 +97,7 @@ def metrics_figure(env: dict):
         if failed:
             ax.text(0.02, 0.98, "no value: " + ", ".join(failed), transform=ax.transAxes, fontsize=6, va="top")
     fig.suptitle(f"{env['env_id']}: lower is better", fontsize=10)
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.92))
     return fig
 
 

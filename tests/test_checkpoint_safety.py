@@ -169,3 +169,29 @@ def test_sidecar_and_arguments(tmp_path, ppo_residual):
             C.resolve_user_entry(f"a={good}")
     finally:
         os.unlink(side)
+
+
+def test_pure_rl_rescaled_and_obs_selected_like_smc_train(tmp_path):
+    """smc-train's pure-RL convention: RescaleAction to [-1, 1] and an ObsSelect of entries."""
+    idx = [0, 1, 4, 5]
+    env = gym.wrappers.RescaleAction(gym.make("smc_gym/CartPole-v0", duration=1.0), -1.0, 1.0)
+    env = gym.wrappers.TransformObservation(
+        env, lambda o: o[idx], gym.spaces.Box(-np.inf, np.inf, (len(idx),), np.float64))
+    model = PPO("MlpPolicy", env, n_steps=64, batch_size=32, seed=1, device="cpu")
+    with torch.no_grad():
+        model.policy.action_net.weight.mul_(100.0)
+    p = tmp_path / "rl.zip"
+    model.save(p)
+    Path(str(p) + ".json").write_text(json.dumps({"rescale_action": True, "obs_indices": idx}))
+    ue = C.resolve_user_entry(f"rl={p}:smc_gym/CartPole-v0")
+    base = gym.make("smc_gym/CartPole-v0", duration=1.0)
+    pol = C.build_policy(C.read_checkpoint(p), ue.spec, base)
+    acts = []
+    for o in np.random.default_rng(1).normal(size=(6, 7)):
+        a_ref, _ = model.predict(o[idx], deterministic=True)
+        u_ref = -50.0 + (np.clip(a_ref, -1, 1) + 1.0) * 50.0
+        pol.reset()
+        u = pol.act(o)
+        np.testing.assert_allclose(u, u_ref, atol=1e-5)
+        acts.append(float(u[0]))
+    assert np.ptp(acts) > 1.0  # the outputs really vary with the observation

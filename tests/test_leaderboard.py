@@ -46,13 +46,18 @@ def test_heldout_seeds_disjoint_from_training():
 @pytest.fixture(scope="module")
 def quick_runs(tmp_path_factory):
     """The same --quick command twice: the CLI in a subprocess with 2 workers and plots, and
-    in-process with 1 worker."""
+    in-process with 1 worker (the commit is pinned: others commit to this checkout meanwhile)."""
     d = tmp_path_factory.mktemp("quick")
     a, b = d / "a", d / "b"
-    cmd = [sys.executable, "-m", "eval", "leaderboard", "--quick", "--workers", "2", "--out", str(a)]
-    proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stderr[-3000:]
-    res_b = run_leaderboard(LeaderboardConfig(quick=True, workers=1, plots=False, out=str(b)), progress=False)
+    mp = pytest.MonkeyPatch()
+    mp.setenv("SMC_EVAL_COMMIT", "pinned-for-test")
+    try:
+        cmd = [sys.executable, "-m", "eval", "leaderboard", "--quick", "--workers", "2", "--out", str(a)]
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        res_b = run_leaderboard(LeaderboardConfig(quick=True, workers=1, plots=False, out=str(b)), progress=False)
+    finally:
+        mp.undo()
     return a, b, proc.stdout, res_b
 
 
@@ -80,7 +85,7 @@ def test_quick_covers_every_env_and_entry(quick_runs):
         plant = PROTOCOLS[env_id].plant
         names = agents.list_policies(plant)
         assert names, plant
-        for suite, s in res.envs[env_id]["suites"].items():
+        for s in res.envs[env_id]["suites"].values():
             assert {r["entry"] for r in s["ranking"]} == set(names)
             assert all(r["n_errors"] == 0 for r in s["ranking"]), s["ranking"]
             assert all(np.isfinite(r["score"]) for r in s["ranking"])

@@ -53,7 +53,8 @@ def _stable_md(p: Path) -> list[str]:
     return [ln for ln in p.read_text().splitlines() if not ln.startswith(("| date |", "| wall time (s) |"))]
 
 
-def test_killed_run_then_resume_equals_uninterrupted_run(tmp_path):
+def test_killed_run_then_resume_equals_uninterrupted_run(tmp_path, monkeypatch):
+    monkeypatch.setenv("SMC_EVAL_COMMIT", "pinned-for-test")  # others commit to this checkout meanwhile
     ref = tmp_path / "ref"
     full = run_leaderboard(_cfg(ref), progress=False)
     total = full.n_tasks
