@@ -22,7 +22,7 @@ RID = "smc_gym/CartPoleResidual-v0"
 def test_config_entry_default_and_overrides(tmp_path):
     cfg = resolve_config(RID, "ppo")
     assert cfg["train_scenarios"] == ["cartpole_paper_case1_train", "cartpole_paper_case2_train"]
-    assert cfg["obs_indices"] == [0, 1, 4, 5, 6]
+    assert cfg["obs_indices"] == [0, 1, 4, 5, 6, 7] and cfg["env_kwargs"] == {"duration": 3.0}
     dflt = resolve_config("smc_gym/NoSuchEntry-v0", "ppo")
     assert dflt["n_steps"] == 256 and dflt["train_scenarios"] is None
     extra = tmp_path / "extra.yml"
@@ -86,7 +86,7 @@ def test_training_seeds_come_from_train_range_and_scenarios_mix():
     assert all(900 <= s < 1000 for _, s in plan)  # evaluation seeds disjoint from training seeds
     assert not set(seeds) & {s for _, s in plan}
     assert set(scen) == {0, 1}
-    assert env.observation_space.shape == (5,)  # obs_indices applied
+    assert env.observation_space.shape == (6,)  # obs_indices applied
     # the same run seed gives the same episode seeds (reproducible)
     env2 = runner.train_env_fn(runner.resolve_env(RID, None), run, rank=0, seed=0, in_subprocess=False)()
     seeds2 = [env2.reset(seed=0 if i == 0 else None)[1]["episode_seed"] for i in range(40)]

@@ -772,3 +772,46 @@ def grid_eval(plant: str, policy_names: list[str], seeds: list[int] = (0,), sett
                 m = policy_episode(PLAIN_IDS[plant], name, st, int(s))
                 rows.append({"setting": dict(st), "policy": name, "seed": int(s), **m})
     return rows
+
+
+def record_shipped_eval(plant: str, kind: str, base: str | None = None, folder: str | Path | None = None) -> dict[str, Any]:
+    """Run the shipped ``<plant>/<kind>`` (and its base) over the acceptance settings and write
+    ``eval.json`` next to the weights: the numbers tests/test_shipped_policies.py reproduces."""
+    from agents.learned import TRAINED_DIR
+
+    folder = Path(folder) if folder else TRAINED_DIR / f"{plant}_{kind}"
+    names = [f"{plant}/{kind}"] + ([base] if base else [])
+    rows = grid_eval(plant, names, seeds=[0])
+    rec = {
+        "protocol": "one deterministic episode per setting (the paper scenarios have a fixed initial state and "
+                    "no noise, so the seed does not change them); IAE = dt sum |theta - theta_d| over the "
+                    "episode, CI = sum |u_k - u_(k-1)| / T",
+        "policy": f"{plant}/{kind}",
+        "base": base,
+        "tolerance": {"rtol": 1e-4, "atol": 1e-9},
+        "rows": rows,
+        "versions": versions(),
+    }
+    ck.atomic_write_json(folder / "eval.json", rec)
+    return rec
+
+
+def heldout_stats(plant: str, names: list[str], seeds: list[int], scenario_suffix: str = "_randomized") -> list[dict[str, Any]]:
+    """Mean and 95 % t-interval of IAE/CI per acceptance setting on the randomised-start variant
+    of each paper scenario (seeds from the evaluation range, never used in training)."""
+    t975 = {5: 2.776, 10: 2.262, 20: 2.093, 30: 2.045}  # t quantiles (n - 1 dof); 1.96 otherwise
+    out = []
+    for st in ACCEPTANCE_SETTINGS[plant]:
+        st2 = dict(st, scenario=st["scenario"] + scenario_suffix)
+        for name in names:
+            ms = [policy_episode(PLAIN_IDS[plant], name, st2, s) for s in seeds]
+            row = {"setting": st2, "policy": name, "n": len(seeds)}
+            for k in ("iae", "ci"):
+                v = np.array([m[k] for m in ms])
+                half = t975.get(len(v), 1.96) * v.std(ddof=1) / np.sqrt(len(v)) if len(v) > 1 else float("nan")
+                row[k] = float(v.mean())
+                row[k + "_ci95"] = float(half)
+            row["iae_per_seed"] = [m["iae"] for m in ms]
+            row["ci_per_seed"] = [m["ci"] for m in ms]
+            out.append(row)
+    return out

@@ -18,16 +18,19 @@ default:
     net_arch: [64, 64]
     log_std_init: -1.0
 
-# Residual on FTSMC-STA (100 Hz, 1000-step episodes). The paper cases are drawn per episode
-# (random start, disturbance_scale ~ U[0, 2], uncertainty_scale ~ U[0, 1.5]). The agent sees
-# [theta, thetadot, theta_d, thetadot_d, thetaddot_d]: the cart position/velocity run away
-# (x_c reaches -170 m in case 2) and do not enter the pole's dynamics.
+# Residual on FTSMC-STA (100 Hz). The paper cases are drawn per episode (random start,
+# disturbance_scale ~ U[0, 2], uncertainty_scale ~ U[0, 1.5]). Training episodes last 3 s
+# instead of 10 s: 99 % of the IAE is in the first 2 s (the transient, where a residual can
+# win), so short episodes give 3.3x more transients per timestep. The agent sees [theta,
+# thetadot, theta_d, thetadot_d, thetaddot_d, u_base/50]: the cart position/velocity run
+# away (x_c reaches -170 m in case 2) and do not enter the pole's dynamics.
 smc_gym/CartPoleResidual-v0:
-  n_timesteps: !!float 3e5
+  n_timesteps: !!float 5e5
   n_envs: 4
   policy: MlpPolicy
+  env_kwargs: {duration: 3.0}
   train_scenarios: [cartpole_paper_case1_train, cartpole_paper_case2_train]
-  obs_indices: [0, 1, 4, 5, 6]
+  obs_indices: [0, 1, 4, 5, 6, 7]
   chatter_coef: 0.05
   abs_error_coef: 1.0
   abs_error_scale: 0.1
@@ -42,13 +45,15 @@ smc_gym/CartPoleResidual-v0:
   ent_coef: 0.0
   policy_kwargs:
     net_arch: [64, 64]
-    log_std_init: -1.5
+    log_std_init: -1.0
 
-# Pure RL on the plain cart-pole (agent acts in [-1, 1] -> u = 50 a N), same features.
+# Pure RL on the plain cart-pole (agent acts in [-1, 1] -> u = 50 a N), same protocol and
+# budget as the residual; sees [theta, thetadot, theta_d, thetadot_d, thetaddot_d].
 smc_gym/CartPole-v0:
-  n_timesteps: !!float 3e5
+  n_timesteps: !!float 5e5
   n_envs: 4
   policy: MlpPolicy
+  env_kwargs: {duration: 3.0}
   train_scenarios: [cartpole_paper_case1_train, cartpole_paper_case2_train]
   obs_indices: [0, 1, 4, 5, 6]
   chatter_coef: 0.05
