@@ -126,15 +126,11 @@ def control_signal(traj, proto: EnvProtocol) -> np.ndarray:
 
 
 def _step_overshoot(y: np.ndarray, r: np.ndarray) -> float | None:
-    r0, y0 = r[0], y[0]
-    vals = []
-    for c in range(y.shape[1]):
-        span = r0[c] - y0[c]
-        if abs(span) <= 1e-12:
-            continue
-        past = np.max((y[:, c] - r0[c]) * np.sign(span))
-        vals.append(max(0.0, float(past)) / abs(span) * 100.0)
-    return max(vals) if vals else None
+    """Largest per-channel overshoot (%) of a step to the constant reference r[0]; None if no step."""
+    vals = M.overshoot(y, r[0])
+    vals = np.atleast_1d(vals)
+    vals = vals[np.isfinite(vals)]
+    return float(vals.max()) if vals.size else None
 
 
 def episode_metrics(traj, proto: EnvProtocol, env, scenario) -> dict[str, float | None]:

@@ -55,8 +55,8 @@ def rms(e, t=None, t_from: float | None = None, t_to: float | None = None):
 def settling_time(t, e, tol: float):
     """t of the first sample after the last sample with |e| > tol (0 if there is none).
 
-    For 2-D e the test is per channel. Never settling within the record gives ``inf``... only
-    when the last sample itself is outside the band.
+    For 2-D e the test is per channel. If the last sample is still outside the band the
+    response has not settled within the record: ``inf``.
     """
     t, e = _a(t), np.abs(_a(e))
     out = []
@@ -72,12 +72,23 @@ def settling_time(t, e, tol: float):
     return out[0] if e.ndim == 1 else np.array(out)
 
 
-def overshoot(y, target):
-    """Percent overshoot max(0, max(y / target) - 1) * 100, per channel; 0 where target == 0."""
-    y, target = _a(y), _a(target)
+def overshoot(y, target, y0=None):
+    """Percent overshoot of a step response, per channel (NaN where there is no step).
+
+    ``max(0, max_k (y_k - target) sign(target - y0)) / |target - y0| * 100`` with ``y0`` the
+    initial value (``y[0]`` by default). From y0 = 0 this is the usual
+    ``max(0, max(y / target) - 1) * 100`` (QTR spec section 7); unlike that form it also
+    measures regulation to 0 from a non-zero start (how far the response crosses zero).
+    """
+    y = _a(y)
+    target = np.broadcast_to(_a(target), y.shape[1:]) if y.ndim > 1 else _a(target)
+    start = y[0] if y0 is None else np.broadcast_to(_a(y0), target.shape)
+    span = target - start
     with np.errstate(divide="ignore", invalid="ignore"):
-        ratio = np.where(target != 0, y / np.where(target == 0, 1.0, target), 0.0)
-    return np.maximum(0.0, np.max(ratio, axis=0) - 1.0) * 100.0 * (np.any(target != 0, axis=0))
+        past = np.max((y - target) * np.sign(span), axis=0)
+        out = np.maximum(0.0, past) / np.abs(span) * 100.0
+    out = np.where(np.abs(span) > 1e-12, out, np.nan)
+    return float(out) if np.ndim(out) == 0 else out
 
 
 def control_energy(u, dt: float):

@@ -49,7 +49,9 @@ def test_overshoot():
     assert M.overshoot([0.0, 1.2, 1.0], 1.0) == pytest.approx(20.0)
     assert M.overshoot([0.0, -1.5, -1.0], -1.0) == pytest.approx(50.0)
     assert M.overshoot([0.0, 0.9, 1.0], 1.0) == 0.0
-    assert M.overshoot([0.3, -0.1, 0.0], 0.0) == 0.0  # target 0: not defined there (returns 0)
+    # regulation to 0 from 0.3: it crosses zero by 0.1, a third of the initial distance
+    assert M.overshoot([0.3, -0.1, 0.0], 0.0) == pytest.approx(100.0 / 3.0)
+    assert np.isnan(M.overshoot([0.0, 0.1, 0.0], 0.0))  # no step: undefined
     y = np.array([[0.0, 0.0], [1.1, 2.5], [1.0, 2.0]])
     np.testing.assert_allclose(M.overshoot(y, np.array([1.0, 2.0])), [10.0, 25.0])
 
