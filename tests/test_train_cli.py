@@ -22,7 +22,7 @@ RID = "smc_gym/CartPoleResidual-v0"
 def test_config_entry_default_and_overrides(tmp_path):
     cfg = resolve_config(RID, "ppo")
     assert cfg["train_scenarios"] == ["cartpole_paper_case1_train", "cartpole_paper_case2_train"]
-    assert cfg["obs_indices"] == [0, 1, 4, 5, 6, 7] and cfg["env_kwargs"] == {"duration": 3.0}
+    assert cfg["obs_indices"] == [0, 1, 4, 5, 6, 7] and cfg["env_kwargs"] == {"duration": 7.0}
     dflt = resolve_config("smc_gym/NoSuchEntry-v0", "ppo")
     assert dflt["n_steps"] == 256 and dflt["train_scenarios"] is None
     extra = tmp_path / "extra.yml"

@@ -14,7 +14,7 @@ from train import checkpoint as ck
 
 ROOT = Path(__file__).resolve().parents[1]
 RID = "smc_gym/CartPoleResidual-v0"
-TOTAL = 6144  # small: a few thousand steps
+TOTAL = 4096  # small: a few thousand steps
 
 
 def _start(out: Path, total: int = TOTAL, algo: str = "ppo", extra: tuple[str, ...] = ()) -> subprocess.Popen:

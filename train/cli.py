@@ -107,6 +107,16 @@ def main(argv: list[str] | None = None) -> int:
     from train import runner
 
     cmd = ["smc-train", *argv]
+    from smc_gym.errors import SmcGymError
+
+    try:
+        return _run(args, argv, cmd, runner)
+    except SmcGymError as exc:  # a usage/config problem: say what and how to fix, no traceback
+        print(f"smc-train: error: {exc}", file=sys.stderr)
+        return 2
+
+
+def _run(args: TrainArgs, argv: list[str], cmd: list[str], runner) -> int:
     if args.resume is not None:
         over = {k: getattr(args, k) for k in ("progress", "vec", "threads")}
         if args.timesteps is not None:

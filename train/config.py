@@ -6,7 +6,7 @@ key is an env id (``smc_gym/CartPoleResidual-v0``, ``usv_formation_v0``, ...) or
 constructor keywords:
 
 * run keys (:data:`RUN_KEYS`): ``n_timesteps``, ``n_envs``, ``policy``, ``normalize``,
-  ``env_kwargs`` (passed to ``gym.make``), ``train_scenarios`` (one is drawn per episode),
+  ``env_kwargs`` (passed to ``gym.make``), ``eval_env_kwargs`` (overrides for evaluation), ``train_scenarios`` (one is drawn per episode),
   ``eval_scenarios``, ``eval_seeds``, ``eval_episodes``, ``chatter_coef`` (training-reward
   penalty per unit of normalised ``|u_k - u_(k-1)|``), ``abs_error_coef``/``abs_error_scale``
   (training-reward penalty ``coef dt sum|e|/scale``, aligned with IAE), ``obs_indices``
@@ -55,6 +55,7 @@ RUN_KEYS = frozenset(
         "abs_error_coef",
         "abs_error_scale",
         "termination_penalty",
+        "eval_env_kwargs",
     }
 )
 
@@ -78,6 +79,7 @@ RUN_DEFAULTS: dict[str, Any] = {
     "abs_error_coef": 0.0,  # training reward - coef * dt * sum|e| / abs_error_scale
     "abs_error_scale": 1.0,
     "termination_penalty": 0.0,  # training reward - this on termination (fallen/diverged)
+    "eval_env_kwargs": {},  # env_kwargs overrides for the periodic evaluation (e.g. full-length episodes)
 }
 
 

@@ -345,9 +345,12 @@ class Evaluator:
     def __init__(self, spec: dict[str, Any], run: dict[str, Any]) -> None:
         self.plan = eval_plan(run)
         self.envs: dict[Any, gym.Env] = {}
+        erun = dict(run)
+        if run.get("eval_env_kwargs"):
+            erun["env_kwargs"] = {**(run.get("env_kwargs") or {}), **run["eval_env_kwargs"]}
         for sc, _ in self.plan:
             if sc not in self.envs:
-                self.envs[sc] = make_single_env(spec, sc, run, training=False)
+                self.envs[sc] = make_single_env(spec, sc, erun, training=False)
 
     def __call__(self, model: Any) -> dict[str, Any]:
         from train.checkpoint import _vecnormalize

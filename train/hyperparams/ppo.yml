@@ -19,16 +19,19 @@ default:
     log_std_init: -1.0
 
 # Residual on FTSMC-STA (100 Hz). The paper cases are drawn per episode (random start,
-# disturbance_scale ~ U[0, 2], uncertainty_scale ~ U[0, 1.5]). Training episodes last 3 s
+# disturbance_scale ~ U[0, 2], uncertainty_scale ~ U[0, 1.5]). Training episodes last 7 s
 # instead of 10 s: 99 % of the IAE is in the first 2 s (the transient, where a residual can
-# win), so short episodes give 3.3x more transients per timestep. The agent sees [theta,
+# win), and 7 s > 2 pi still covers a full period of theta_d = sin t and d = sin t (3 s
+# episodes were tried: the policy then fails in the unseen half-period, IAE +100 % in case 2).
+# Evaluation during training uses the full 10 s. The agent sees [theta,
 # thetadot, theta_d, thetadot_d, thetaddot_d, u_base/50]: the cart position/velocity run
 # away (x_c reaches -170 m in case 2) and do not enter the pole's dynamics.
 smc_gym/CartPoleResidual-v0:
   n_timesteps: !!float 5e5
   n_envs: 4
   policy: MlpPolicy
-  env_kwargs: {duration: 3.0}
+  env_kwargs: {duration: 7.0}
+  eval_env_kwargs: {duration: 10.0}
   train_scenarios: [cartpole_paper_case1_train, cartpole_paper_case2_train]
   obs_indices: [0, 1, 4, 5, 6, 7]
   chatter_coef: 0.05
@@ -53,7 +56,8 @@ smc_gym/CartPole-v0:
   n_timesteps: !!float 5e5
   n_envs: 4
   policy: MlpPolicy
-  env_kwargs: {duration: 3.0}
+  env_kwargs: {duration: 7.0}
+  eval_env_kwargs: {duration: 10.0}
   train_scenarios: [cartpole_paper_case1_train, cartpole_paper_case2_train]
   obs_indices: [0, 1, 4, 5, 6]
   chatter_coef: 0.05
