@@ -184,3 +184,14 @@ def test_usv_residual_parallel_zero_residual_is_base_and_vec_env_builds():
     o, r, d, i = venv.step(np.zeros((venv.num_envs, 3), np.float32))
     assert np.isfinite(r).all()
     venv.close()
+
+
+def test_action_penalty_pulls_residual_to_zero():
+    plain = gym.make(RID, scenario="cartpole_paper_case1")
+    pen = runner.ActionPenalty(gym.make(RID, scenario="cartpole_paper_case1"), coef=0.5)
+    plain.reset(seed=0)
+    pen.reset(seed=0)
+    for a in (0.5, -1.0, 2.0):  # 2.0 is clipped to 1 by the wrapper and by the penalty
+        r0 = plain.step(np.array([a], np.float32))[1]
+        r1 = pen.step(np.array([a], np.float32))[1]
+        assert r0 - r1 == pytest.approx(0.5 * 0.01 * min(abs(a), 1.0) ** 2, rel=1e-9)

@@ -191,6 +191,23 @@ class AbsErrorPenalty(gym.Wrapper):
         return obs, r, term, trunc, info
 
 
+class ActionPenalty(gym.Wrapper):
+    """Training reward minus ``coef * dt_agent * mean(a^2)`` of the agent's own action in
+    [-1, 1]: for a residual, a pull towards zero (the base alone) wherever the correction
+    does not pay, e.g. in the steady state the SMC already handles."""
+
+    def __init__(self, env: gym.Env, coef: float) -> None:
+        super().__init__(env)
+        self.coef = float(coef)
+        base = env.unwrapped
+        self._dt = float(getattr(base, "dt", 1.0)) * int(getattr(env, "agent_period", 1) or 1)
+
+    def step(self, action):
+        obs, r, term, trunc, info = self.env.step(action)
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        return obs, float(r) - self.coef * self._dt * float(np.mean(a * a)), term, trunc, info
+
+
 class TerminationPenalty(gym.Wrapper):
     """Training reward minus ``penalty`` when an episode terminates (fallen, diverged): with
     negative per-step rewards, ending the episode early would otherwise pay."""
@@ -271,6 +288,8 @@ def make_single_env(spec: dict[str, Any], scenario: str | None, run: dict[str, A
         env = ChatterPenalty(env, float(run["chatter_coef"]))
     if training and float(run.get("abs_error_coef") or 0.0) > 0:
         env = AbsErrorPenalty(env, float(run["abs_error_coef"]), float(run.get("abs_error_scale") or 1.0))
+    if training and float(run.get("action_coef") or 0.0) > 0:
+        env = ActionPenalty(env, float(run["action_coef"]))
     if training and float(run.get("termination_penalty") or 0.0) > 0:
         env = TerminationPenalty(env, float(run["termination_penalty"]))
     if run.get("obs_indices") is not None:
@@ -293,8 +312,9 @@ def train_env_fn(spec: dict[str, Any], run: dict[str, Any], rank: int, seed: int
             import torch
 
             torch.set_num_threads(1)
-        import smc_gym  # noqa: F401 - registers the ids in a fresh worker
         from stable_baselines3.common.monitor import Monitor
+
+        import smc_gym  # noqa: F401 - registers the ids in a fresh worker
 
         scen = run.get("train_scenarios") or [None]
         envs = [make_single_env(spec, s, run, training=True) for s in scen]
