@@ -10,12 +10,12 @@ component. The arithmetic is the classical RK4 and is the same for floats and ar
 from __future__ import annotations
 
 from collections.abc import Callable, Sequence
-from functools import lru_cache
+from functools import cache
 
 Deriv = Callable[[float, Sequence, Sequence], Sequence]
 
 
-@lru_cache(maxsize=None)
+@cache
 def _unrolled(n: int) -> Callable:
     xs = [f"x{i}" for i in range(n)]
     k = lambda s: [f"{s}{i}" for i in range(n)]  # noqa: E731

@@ -33,6 +33,7 @@ from gymnasium import spaces
 from smc_gym.backend import SCALAR
 from smc_gym.config import Param, resolve_settings
 from smc_gym.dynamics.integrators import rk4
+from smc_gym.envs.rendering import MatplotlibRenderer
 from smc_gym.errors import ConfigError, InvalidActionError
 from smc_gym.scenarios import Scenario, resolve_scenario
 
@@ -125,7 +126,7 @@ class SMCEnv(gym.Env):
         self._t = 0.0
         self._x: list[float] = []
         self._history: list | None = [] if render_mode else None
-        self._fig = None
+        self._renderer: MatplotlibRenderer | None = None
 
     # ------------------------------------------------------------------ hooks (plant writes)
     def _configure(self) -> None:
@@ -300,23 +301,9 @@ class SMCEnv(gym.Env):
         if self.render_mode is None:
             gym.logger.warn(f"{self.env_id}: render() called without render_mode; pass render_mode='rgb_array'")
             return None
-        import matplotlib
-
-        if self.render_mode == "rgb_array":
-            matplotlib.use("Agg", force=False)
-        import matplotlib.pyplot as plt
-
-        if self._fig is None:
-            self._fig = plt.figure(figsize=(6.4, 4.0), dpi=80)
-        fig = self._fig
-        fig.clf()
-        self._draw(fig)
-        fig.canvas.draw()
-        if self.render_mode == "human":
-            plt.pause(1e-3)
-            return None
-        buf = np.asarray(fig.canvas.buffer_rgba())
-        return buf[..., :3].copy()
+        if self._renderer is None:
+            self._renderer = MatplotlibRenderer(self.render_mode)
+        return self._renderer.render(self._draw)
 
     def _draw(self, fig) -> None:
         """Default drawing: each tracked position against its reference over time."""
@@ -335,11 +322,9 @@ class SMCEnv(gym.Env):
         fig.axes[-1].set_xlabel("t [s]")
 
     def close(self):
-        if self._fig is not None:
-            import matplotlib.pyplot as plt
-
-            plt.close(self._fig)
-            self._fig = None
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
 
 def _positive(name: str, value: Any, env_id: str) -> float:

@@ -21,6 +21,7 @@ from smc_gym.config import Param, resolve_settings
 from smc_gym.dynamics import usv as dyn
 from smc_gym.dynamics.integrators import rk4
 from smc_gym.envs.base import validate_action
+from smc_gym.envs.rendering import MatplotlibRenderer
 from smc_gym.errors import ConfigError, InvalidActionError
 from smc_gym.scenarios import Scenario, resolve_scenario
 
@@ -275,7 +276,7 @@ class USVFormationParallelEnv(ParallelEnv):
         self._seeded = False
         self._x: list[list[float]] = []
         self._history: list | None = None
-        self._fig = None
+        self._renderer: MatplotlibRenderer | None = None
 
     # ------------------------------------------------------------------------- spaces
     def observation_space(self, agent: str) -> spaces.Box:
@@ -502,22 +503,9 @@ class USVFormationParallelEnv(ParallelEnv):
         if self.render_mode is None:
             gym.logger.warn(f"{self.env_id}: render() called without render_mode; pass render_mode='rgb_array'")
             return None
-        import matplotlib
-
-        if self.render_mode == "rgb_array":
-            matplotlib.use("Agg", force=False)
-        import matplotlib.pyplot as plt
-
-        if self._fig is None:
-            self._fig = plt.figure(figsize=(5.6, 5.6), dpi=80)
-        fig = self._fig
-        fig.clf()
-        self._draw(fig)
-        fig.canvas.draw()
-        if self.render_mode == "human":
-            plt.pause(1e-3)
-            return None
-        return np.asarray(fig.canvas.buffer_rgba())[..., :3].copy()
+        if self._renderer is None:
+            self._renderer = MatplotlibRenderer(self.render_mode, figsize=(5.6, 5.6))
+        return self._renderer.render(self._draw)
 
     def _draw(self, fig) -> None:
         ax = fig.add_subplot(1, 1, 1)
@@ -547,11 +535,9 @@ class USVFormationParallelEnv(ParallelEnv):
         ax.legend(loc="upper right", fontsize=7)
 
     def close(self) -> None:
-        if self._fig is not None:
-            import matplotlib.pyplot as plt
-
-            plt.close(self._fig)
-            self._fig = None
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
 
 
 def _positive(name: str, value: Any, where: str) -> float:

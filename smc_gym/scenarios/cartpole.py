@@ -2,7 +2,13 @@
 
 from __future__ import annotations
 
-from smc_gym.scenarios.base import ConstantReference, FixedState, Scenario, SineReference, UniformState
+from smc_gym.scenarios.base import (
+    ConstantReference,
+    FixedState,
+    Scenario,
+    SineReference,
+    UniformState,
+)
 
 DEFAULT = "cartpole_paper_case1"
 
