@@ -96,3 +96,30 @@ def test_fuzz_invalid_actions_raise_value_error(env_id, bad):
     with pytest.raises(ValueError) as exc:
         env.step(bad)
     assert "smc_gym" in str(exc.value) or "USV" in str(exc.value)
+
+
+@given(data=st.data())
+def test_fuzz_usv_parallel_env(data):
+    """The PettingZoo USV env: random scenario, seed, disturbance scale and actions at/beyond the bounds."""
+    from smc_gym.envs import usv_formation_v0
+
+    scen = data.draw(st.sampled_from(list_scenarios("usv")), label="scenario")
+    ds = data.draw(st.floats(0.0, 2.0), label="disturbance_scale")
+    env = usv_formation_v0.parallel_env(scenario=scen, disturbance_scale=ds, duration=0.3)
+    obs, infos = env.reset(seed=data.draw(st.integers(0, 2**31 - 1), label="seed"))
+    assert all(_finite(o) for o in obs.values())
+    hi = env.action_space(env.possible_agents[0]).high
+    while env.agents:
+        acts = {}
+        for a in env.agents:
+            scale = data.draw(st.sampled_from([0.5, 1.0, 1e6]), label="scale")
+            acts[a] = np.array(data.draw(st.lists(st.floats(-1, 1), min_size=3, max_size=3))) * hi * scale
+        obs, rew, term, trunc, infos = env.step(acts)
+        for a in obs:
+            assert _finite(obs[a]) and np.isfinite(rew[a])
+            _check_info(infos[a])
+            assert np.all(np.abs(infos[a]["control"]) <= hi * (1 + 1e-9))
+    env.reset(seed=0)
+    bad = data.draw(st.sampled_from([np.array([np.nan, 0, 0]), np.zeros(4), "x"]), label="bad")
+    with pytest.raises(ValueError):
+        env.step({a: (bad if i == 0 else np.zeros(3)) for i, a in enumerate(env.agents)})
