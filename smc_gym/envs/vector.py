@@ -110,6 +110,11 @@ class SMCVectorEnv(VectorEnv):
         d = self.proto.noise_dim
         if not d:
             return None
+        j = self._noise_idx[0]
+        if j < NOISE_BLOCK and mask.all() and (self._noise_idx == j).all():
+            # all envs in step with each other (no autoreset since the last refill): a slice
+            self._noise_idx += 1
+            return list(self._noise_buf[:, j].T)
         idx = np.flatnonzero(mask)
         empty = idx[self._noise_idx[idx] >= NOISE_BLOCK]
         for i in empty:
@@ -180,31 +185,39 @@ class SMCVectorEnv(VectorEnv):
         u, aux = p._actuate(u_cmd, t0, list(self._aux), self._ep_b, ARRAY)
         # the plant input object goes to the plant as the hook returned it (it may carry
         # per-step event flags as attributes); the components are recorded
-        u_arr = np.array([np.asarray(c, dtype=np.float64) * np.ones(N) for c in u])
-        x_new = np.array(rk4(self._f, t0, list(self._x), u, self.dt, self.substeps))
+        u_arr = _rows(u, N)
+        x_new = _rows(rk4(self._f, t0, list(self._x), u, self.dt, self.substeps), N)
         bad = ~np.isfinite(x_new).all(axis=0)
         if p._bounds is not None:
             with np.errstate(invalid="ignore"):
                 bad |= (np.abs(x_new) > np.asarray(p._bounds)[:, None]).any(axis=0)
         diverged = bad & live
         ok = live & ~bad
+        every = bool(ok.all())  # the common case: commit whole arrays, no masked copies
         # commit the live, finite envs
-        self._x[:, ok] = x_new[:, ok]
-        aux_arr = np.array([np.asarray(c, dtype=np.float64) * np.ones(N) for c in aux]) if aux else self._aux
+        if every:
+            self._x = x_new
+        else:
+            self._x[:, ok] = x_new[:, ok]
+        aux_arr = _rows(aux, N) if aux else self._aux
         noise = self._take_noise(ok)
         new_aux = p._update_aux(list(aux_arr), list(self._x), u, self._ep_b, noise, ARRAY)
-        new_aux = np.array([np.asarray(c, dtype=np.float64) * np.ones(N) for c in new_aux]) if new_aux else self._aux
-        self._aux[:, ok] = new_aux[:, ok]
-        u_prev = self._u.copy()
-        self._u[:, ok] = u_arr[:, ok]
-        self._k[ok] += 1
-        self._t[ok] = self._k[ok] * self.dt
+        new_aux = _rows(new_aux, N) if new_aux else self._aux
+        u_prev = self._u
+        if every:
+            self._aux, self._u = new_aux, u_arr
+            self._k += 1
+            self._t = self._k * self.dt
+        else:
+            self._aux[:, ok] = new_aux[:, ok]
+            self._u = u_prev.copy()
+            self._u[:, ok] = u_arr[:, ok]
+            self._k[ok] += 1
+            self._t[ok] = self._k[ok] * self.dt
         self._ref = self._ref_b(self._t, ARRAY)
         obs = self._obs()
-        reward = np.asarray(
-            p._reward(self._t, list(self._x), list(self._u), list(u_prev), self._ref, self._ep_b, ARRAY), dtype=np.float64
-        ) * np.ones(N)
-        term_task = np.asarray(p._termination(list(self._x), self._ref, ARRAY), dtype=bool) * np.ones(N, dtype=bool)
+        reward = _rows([p._reward(self._t, list(self._x), list(self._u), list(u_prev), self._ref, self._ep_b, ARRAY)], N)[0]
+        term_task = np.broadcast_to(np.asarray(p._termination(list(self._x), self._ref, ARRAY), dtype=bool), (N,))
         nonfinite = ~(np.isfinite(obs).all(axis=1) & np.isfinite(reward))
         diverged |= ok & nonfinite
         ok &= ~nonfinite
@@ -228,8 +241,7 @@ class SMCVectorEnv(VectorEnv):
     # ------------------------------------------------------------------------ helpers
     def _obs(self) -> np.ndarray:
         comps = self.proto._observe(self._t, list(self._x), list(self._aux), list(self._u), self._ref, self._ep_b, ARRAY)
-        N = self.num_envs
-        return np.stack([np.asarray(c, dtype=np.float64) * np.ones(N) for c in comps], axis=1)
+        return _rows(comps, self.num_envs).T.copy()
 
     def _infos(self, control: np.ndarray) -> dict:
         N = self.num_envs
@@ -237,11 +249,19 @@ class SMCVectorEnv(VectorEnv):
         return {
             "t": self._t.copy(),
             "state": self._x.T.copy(),
-            "reference": np.stack([np.asarray(r) * np.ones(N) for r in self._ref[0]], axis=1),
+            "reference": _rows(self._ref[0], N).T.copy(),
             "control": control.T.copy(),
-            "disturbance": np.stack([np.asarray(d) * np.ones(N) for d in dist], axis=1) if dist else np.zeros((N, 0)),
+            "disturbance": _rows(dist, N).T.copy() if dist else np.zeros((N, 0)),
             "diverged": np.zeros(N, dtype=bool),
         }
+
+
+def _rows(comps, N: int) -> np.ndarray:
+    """Stack components (floats or (N,) arrays) into a new (len(comps), N) float64 array."""
+    out = np.empty((len(comps), N))
+    for i, c in enumerate(comps):
+        out[i] = c
+    return out
 
 
 def _factory(module: str, cls: str):
