@@ -27,14 +27,15 @@ default:
 # thetadot, theta_d, thetadot_d, thetaddot_d, u_base/50]: the cart position/velocity run
 # away (x_c reaches -170 m in case 2) and do not enter the pole's dynamics.
 smc_gym/CartPoleResidual-v0:
-  n_timesteps: !!float 5e5
+  n_timesteps: !!float 4e5
   n_envs: 4
   policy: MlpPolicy
   env_kwargs: {duration: 7.0}
   eval_env_kwargs: {duration: 10.0}
   train_scenarios: [cartpole_paper_case1_train, cartpole_paper_case2_train]
   obs_indices: [0, 1, 4, 5, 6, 7]
-  chatter_coef: 0.05
+  chatter_coef: 0.0  # a du penalty made PPO park the mean in saturation (clipped noise is cheaper)
+  action_coef: 0.3  # pulls the residual to zero where it does not pay (else it drifts to +5 N)
   abs_error_coef: 1.0
   abs_error_scale: 0.1
   termination_penalty: 50.0
