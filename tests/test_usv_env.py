@@ -304,3 +304,18 @@ def test_policy_registry_for_agents():
         make_policy("usv/nftsmc39", env, agent="usv_5")
     tr = run_parallel(env, "usv/nftsmc39", seed=0, max_steps=20)
     assert tr["usv_1"].controls.shape == (20, 3) and tr.t.shape == (21,)
+
+
+def test_single_view_position_index_pairs_state_with_reference():
+    import gymnasium as gym
+    import numpy as np
+
+    import smc_gym  # noqa: F401
+
+    env = gym.make("smc_gym/USVFormation-v0")
+    obs, info = env.reset(seed=0)
+    idx = list(env.unwrapped.position_index)
+    assert len(idx) == info["reference"].shape[0] == 6
+    # the per-follower slot error eta_i - (eta_L + E_iL) at t_0 (followers start off their slots)
+    e = info["state"][idx] - info["reference"]
+    assert np.all(np.isfinite(e)) and np.abs(e).max() > 0.5

@@ -69,6 +69,8 @@ class USVFormationGymEnv(gym.Env):
         self.render_mode = render_mode
         self.agents = list(self.par.possible_agents)
         self.n_followers = len(self.agents)
+        # entries of info["state"] that info["reference"] tracks: each follower's eta (x, y, psi)
+        self.position_index = tuple(6 * i + c for i in range(self.n_followers) for c in range(3))
         self.n_obs = self.par.nominal.obs_size
         high = np.tile(self.par._act_high, self.n_followers)
         self._act_low, self._act_high = -high, high
