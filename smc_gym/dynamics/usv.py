@@ -104,74 +104,54 @@ def delta_d(u, v, r, mode: int = 1, xp=SCALAR) -> list:
 def rhs(t, x, tau, p: USVParams, ds: float = 1.0, dmode: int = 1, xp=SCALAR, tp=None) -> tuple:
     """d/dt of x = [x, y, psi, u, v, r] (m, m, rad, m/s, m/s, rad/s) under body-frame tau.
 
-    ``ds`` scales tau_w and Deltad (``disturbance_scale``), ``dmode`` is the Deltad reading
-    (:func:`deltad_mode_code`). ``tp`` is the backend for functions of ``t`` alone (defaults
-    to ``xp``; pass SCALAR when all followers share one float time). One fused function
-    because it runs 40 times per control step; a test checks it against the matrix form.
+    Body-frame Fossen model of spec section 3: nudot = M^-1 (tau + tau_w(t) - C(nu) nu -
+    Dbar nu - Deltad(nu)), etadot = R(psi) nu. ``ds`` scales tau_w and Deltad
+    (``disturbance_scale``), ``dmode`` is the Deltad reading (:func:`deltad_mode_code`).
+    ``tp`` is the backend for functions of ``t`` alone (defaults to ``xp``; SCALAR when all
+    followers share one float time). One evaluation of :func:`make_rhs`, the single copy of
+    the equations (a test checks it against the matrix form).
     """
-    tp = xp if tp is None else tp
-    _, _, psi, u, v, r = x
-    c, s = xp.cos(psi), xp.sin(psi)
-    # tau_w(t) and Deltad(nu), inlined (see tau_w, delta_d)
-    w0 = ds * (100.0 + 50.0 * tp.sin(0.02 * t) * tp.cos(t))
-    w1 = ds * (200.0 + 50.0 * tp.sin(0.03 * t) * tp.cos(0.8 * t))
-    w2 = ds * (50.0 * tp.cos(0.01 * t))
-    m11, k = p.m11, p.m22 * v + p.m_avg * r  # -c13 = m22 v + (m23 + m32) r / 2
-    f0 = tau[0] + w0 + k * r - p.d11 * u
-    f1 = tau[1] + w1 - m11 * u * r - p.d22 * v - p.d23 * r
-    f2 = tau[2] + w2 - k * u + m11 * u * v - p.d32 * v - p.d33 * r
-    if dmode:
-        v2 = v * v
-        e0 = 20.0 - 0.3 * u * v2 + 0.4 * v2 * r
-        e1 = 0.1 * u * v
-        e2 = 0.2 * u * r * r + 0.3 * u * r * v2 * v
-        if dmode == 2:
-            e0, e1, e2 = e0 * u, e1 * v, e2 * r
-        f0 = f0 - ds * e0
-        f1 = f1 - ds * e1
-        f2 = f2 - ds * e2
-    i22, i23, i32, i33 = p.minv_block
-    return (
-        c * u - s * v,
-        s * u + c * v,
-        r,
-        f0 / m11,
-        i22 * f1 + i23 * f2,
-        i32 * f1 + i33 * f2,
-    )
+    return make_rhs(p, ds, dmode, xp, xp if tp is None else tp, memo=False)(t, x, tau)
 
 
-def make_rhs(p: USVParams, ds: float = 1.0, dmode: int = 1):
-    """:func:`rhs` (SCALAR backend) with the parameters bound once and tau_w(t) memoised.
+def make_rhs(p: USVParams, ds: float = 1.0, dmode: int = 1, xp=SCALAR, tp=SCALAR, memo: bool = True):
+    """The plant's right-hand side ``f(t, x, tau)`` with the parameters bound once.
 
     tau_w depends on t only and is the same for every follower, while RK4 evaluates it 40
-    times per follower per control step at only 2 n_sub + 1 distinct stage times: the
-    returned ``f(t, x, tau)`` keeps those values in ``f.cache`` (a dict keyed by the stage
-    time, cleared by the env at every control step), so all followers share them. Equals
-    ``rhs(t, x, tau, p, ds, dmode)`` (a test checks it).
+    times per follower per control step at only 2 n_sub + 1 distinct stage times: with
+    ``memo`` (float times only) ``f.cache`` keeps those values, keyed by the stage time and
+    cleared by the env at every control step, so all followers share them.
     """
-    sin, cos = math.sin, math.cos
+    sin, cos = xp.sin, xp.cos
+    tsin, tcos = tp.sin, tp.cos
     m11, m22, m_avg = p.m11, p.m22, p.m_avg
     d11, d22, d23, d32, d33 = p.d11, p.d22, p.d23, p.d32, p.d33
     i22, i23, i32, i33 = p.minv_block
     inv_m11 = 1.0 / m11
     cache: dict = {}
 
+    def wave(t):
+        """tau_w(t) (N, N, N m), literal reading of spec 4 [A], times ds."""
+        return (
+            ds * (100.0 + 50.0 * tsin(0.02 * t) * tcos(t)),
+            ds * (200.0 + 50.0 * tsin(0.03 * t) * tcos(0.8 * t)),
+            ds * (50.0 * tcos(0.01 * t)),
+        )
+
     def f(t, x, tau):
         _, _, psi, u, v, r = x
-        w = cache.get(t)
-        if w is None:
-            w = cache[t] = (
-                ds * (100.0 + 50.0 * sin(0.02 * t) * cos(t)),
-                ds * (200.0 + 50.0 * sin(0.03 * t) * cos(0.8 * t)),
-                ds * (50.0 * cos(0.01 * t)),
-            )
+        if memo:
+            w = cache.get(t)
+            if w is None:
+                w = cache[t] = wave(t)
+        else:
+            w = wave(t)
         c, s = cos(psi), sin(psi)
-        k = m22 * v + m_avg * r
+        k = m22 * v + m_avg * r  # -c13 = m22 v + (m23 + m32) r / 2
         f0 = tau[0] + w[0] + k * r - d11 * u
         f1 = tau[1] + w[1] - m11 * u * r - d22 * v - d23 * r
         f2 = tau[2] + w[2] - k * u + m11 * u * v - d32 * v - d33 * r
-        if dmode:
+        if dmode:  # Deltad(nu), inlined (see delta_d)
             v2 = v * v
             e0 = 20.0 - 0.3 * u * v2 + 0.4 * v2 * r
             e1 = 0.1 * u * v

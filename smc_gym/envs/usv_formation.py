@@ -297,14 +297,8 @@ class USVFormationParallelEnv(ParallelEnv):
 
     # ------------------------------------------------------------------------ dynamics
     def _deriv_fn(self, ep: USVEpisode, xp):
-        if xp is SCALAR:
-            return dyn.make_rhs(self._true, ep.disturbance_scale, ep.deltad_mode)
-        p, ds, dm, rhs = self._true, ep.disturbance_scale, ep.deltad_mode, dyn.rhs
-
-        def f(t, x, u):
-            return rhs(t, x, u, p, ds, dm, xp, SCALAR)
-
-        return f
+        # followers share one float time: tau_w(t) is memoised per stage time on floats
+        return dyn.make_rhs(self._true, ep.disturbance_scale, ep.deltad_mode, xp, SCALAR, memo=True)
 
     def _measure_acc(self, t: float, x: list, u: list) -> list:
         """a_i = etaddot_i at (t, x) under the applied u (true acceleration, spec 6)."""
