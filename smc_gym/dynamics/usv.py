@@ -25,7 +25,6 @@ one entry per follower and/or per env of a batch); vectors are lists of 3 compon
 from __future__ import annotations
 
 import functools
-import math
 from dataclasses import dataclass
 
 from smc_gym.backend import SCALAR
