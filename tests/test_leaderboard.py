@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import subprocess
 import sys
 from pathlib import Path
@@ -45,15 +46,19 @@ def test_heldout_seeds_disjoint_from_training():
 
 @pytest.fixture(scope="module")
 def quick_runs(tmp_path_factory):
-    """The same --quick command twice: the CLI in a subprocess with 2 workers and plots, and
-    in-process with 1 worker (the commit is pinned: others commit to this checkout meanwhile)."""
+    """The same --quick command twice: the CLI in a subprocess with 2 workers, plots and
+    PYTHONHASHSEED=12345, and in-process with 1 worker (the commit is pinned: others commit to
+    this checkout meanwhile)."""
     d = tmp_path_factory.mktemp("quick")
     a, b = d / "a", d / "b"
     mp = pytest.MonkeyPatch()
     mp.setenv("SMC_EVAL_COMMIT", "pinned-for-test")
     try:
         cmd = [sys.executable, "-m", "eval", "leaderboard", "--quick", "--workers", "2", "--out", str(a)]
-        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300)
+        # another process, another PYTHONHASHSEED (this pytest process has its own, random one
+        # unless the caller fixed it), another worker count: the same numbers
+        env = dict(os.environ, PYTHONHASHSEED="12345", SMC_EVAL_COMMIT="pinned-for-test")
+        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=300, env=env)
         assert proc.returncode == 0, proc.stderr[-3000:]
         res_b = run_leaderboard(LeaderboardConfig(quick=True, workers=1, plots=False, out=str(b)), progress=False)
     finally:
