@@ -310,8 +310,6 @@ def test_single_view_position_index_pairs_state_with_reference():
     import gymnasium as gym
     import numpy as np
 
-    import smc_gym  # noqa: F401
-
     env = gym.make("smc_gym/USVFormation-v0")
     obs, info = env.reset(seed=0)
     idx = list(env.unwrapped.position_index)
