@@ -29,3 +29,23 @@ export_policy("$RUNS/cartpole_rl", TRAINED_DIR / "cartpole_rl", model_file="best
 record_shipped_eval("cartpole", "residual", base="cartpole/ftsmc_sta")
 record_shipped_eval("cartpole", "rl", base="cartpole/ftsmc_sta")
 PY
+
+# Not shipped (1 kHz attitude plants, agent_period 10; runs of 2026-12-13 on this machine, two
+# runs sharing the 2 cores at ~550-690 agent steps/s): none beat its base SMC on the paper grid
+# (paper scenarios x disturbance_scale {0,1,2} x inertia_scale {0.82,1,1.18} / {0.85,1,1.15},
+# full durations, paper seed 200000), so agents/trained/ has no qtr_residual / hover_residual.
+#   QTR on qtr/lfntsm_eso, 350 k steps (best_model: eval at 143 k, exported with the final
+#   VecNormalize statistics), 509 s: ISE ratio 0.994-0.997 on 12
+#   settings, 1.06-1.09 on qtr_step at ds 1 and 2; CI ratio 0.98-1.00. (A first run with the
+#   yml defaults + normalize was stopped at 401 k: eval return fell from -250 to -463, base -199;
+#   a third, yml defaults without normalize, was stopped at 154 k: -221, -238, -280.)
+# python -m train --env smc_gym/QTRAttitudeResidual-v0 --algo ppo --timesteps 350000 --seed 0 \
+#   --set normalize=true --set chatter_coef=0.0 --set action_coef=0.1 --set learning_rate=1e-4 \
+#   --set policy_kwargs.log_std_init=-2.0 --out "$RUNS/qtr_residual" --eval-freq 70000 \
+#   --checkpoint-freq 35000 --no-progress
+#   Hover on hover/mstw, 502 k steps, 911 s: MQE ratio 0.17-0.26 on hover_mass_manual but
+#   89-184 on hover_track / hover_motor_off (base MQE 0.0016-0.0023 deg^2, residual 0.26-0.41);
+#   CI ratio 1.06-1.15. (A second run, + --set action_coef=0.3, 252 k steps, 386 s: hover_track
+#   MQE 0.63 deg^2 against the base's 0.0017.)
+# python -m train --env smc_gym/QuanserHover3DOFResidual-v0 --algo ppo --timesteps 500000 --seed 0 \
+#   --set normalize=true --out "$RUNS/hover_residual" --eval-freq 100000 --checkpoint-freq 50000 --no-progress
