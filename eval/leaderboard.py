@@ -35,9 +35,9 @@ from typing import Any
 
 import numpy as np
 
-from eval import atomic
 from eval.episodes import GENERIC_METRICS, PAPER_METRICS, EpisodeTask, metric_units, run_episode
 from eval.protocol import PROTOCOLS, SUITES, EnvProtocol, suite_seeds
+from smc_gym import atomic
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from eval import atomic
+from smc_gym import atomic
 
 
 def _plt():

@@ -22,8 +22,8 @@ import time
 from pathlib import Path
 from typing import Any
 
-from eval import atomic
 from eval.protocol import HELDOUT_SEED_BASE, PAPER_SEED_BASE, TRAINING_SEED_RANGE
+from smc_gym import atomic
 
 CSV_FIELDS = (
     "env_id", "suite", "suite_version", "scenario", "scenario_version", "entry", "rank", "tie", "status",

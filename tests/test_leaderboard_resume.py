@@ -12,8 +12,8 @@ from pathlib import Path
 
 import pytest
 
-from eval import atomic
 from eval.leaderboard import LeaderboardConfig, run_leaderboard
+from smc_gym import atomic
 
 ROOT = Path(__file__).resolve().parents[1]
 ARGS = ["--envs", "cartpole", "--suite", "heldout", "--quick", "--episodes", "12", "--workers", "1", "--no-plots"]

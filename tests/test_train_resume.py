@@ -128,7 +128,7 @@ def test_interrupted_write_leaves_old_file_readable(tmp_path, monkeypatch):
         assert Path(src).read_text().strip().startswith("{")
         raise KeyboardInterrupt
 
-    monkeypatch.setattr(ck.os, "replace", boom)
+    monkeypatch.setattr(os, "replace", boom)  # smc_gym.atomic renames with os.replace
     with pytest.raises(KeyboardInterrupt):
         ck.atomic_write_json(path, {"v": 2})
     monkeypatch.undo()

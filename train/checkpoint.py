@@ -19,16 +19,16 @@ newest checkpoints are kept.
 from __future__ import annotations
 
 import json
-import os
 import random
 import shutil
 import signal
-import tempfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from smc_gym import atomic
 
 CKPT_DIR = "checkpoints"
 LATEST = "latest.json"
@@ -36,46 +36,17 @@ LATEST = "latest.json"
 
 # ---------------------------------------------------------------------------- atomic files
 def atomic_write(path: str | Path, write: Callable[[Any], None], mode: str = "wb") -> Path:
-    """Write ``path`` atomically: ``write(fileobj)`` into a temp file next to it, then os.replace."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, mode) as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)  # mkstemp makes 0600; these are ordinary shareable files
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
+    """Write ``path`` atomically: ``write(fileobj)`` into a temp file next to it, then rename."""
+    with atomic.atomic_open(path, mode) as f:
+        write(f)
+    return Path(path)
 
 
 def atomic_write_path(path: str | Path, write: Callable[[str], None]) -> Path:
     """Like :func:`atomic_write` for writers that take a file NAME (SB3 ``save``,
     ``save_replay_buffer``): the temp name keeps the suffix so SB3 adds none."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
-    os.close(fd)
-    try:
-        write(tmp)
-        with open(tmp, "rb+") as f:
-            os.fsync(f.fileno())
-        os.chmod(tmp, 0o644)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except FileNotFoundError:
-            pass
-        raise
-    return path
+    atomic.write_with(path, write)
+    return Path(path)
 
 
 def atomic_write_text(path: str | Path, text: str) -> Path:

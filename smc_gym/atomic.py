@@ -2,7 +2,8 @@
 
 A reader (or a run killed at any instant) sees either the old file or the complete new one,
 never a truncated mix: ``os.replace`` is atomic on POSIX when source and target are on the
-same file system, which a temp file in the target's own directory guarantees.
+same file system, which a temp file in the target's own directory guarantees. Used by the
+leaderboard (result files, episode cache, plots) and by training (checkpoints, run folders).
 """
 
 from __future__ import annotations
@@ -46,6 +47,7 @@ def atomic_open(path: str | os.PathLike, mode: str = "w", encoding: str | None =
             yield fh
             fh.flush()
             os.fsync(fh.fileno())
+        os.chmod(tmp, 0o644)  # mkstemp makes 0600; these are ordinary shareable files
         replace(tmp, target)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
@@ -81,12 +83,15 @@ def write_with(path: str | os.PathLike, writer: Callable[[str], None]) -> None:
     """
     target = Path(path)
     target.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=target.suffix, dir=target.parent)
+    # the temp name ends with the target's suffix: savefig infers the format from it and SB3's
+    # save would append ".zip" to a name without it
+    fd, tmp = tempfile.mkstemp(prefix=f".{target.stem}.", suffix=f".tmp{target.suffix}", dir=target.parent)
     os.close(fd)
     try:
         writer(tmp)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
+        os.chmod(tmp, 0o644)
         replace(tmp, target)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):
