@@ -21,6 +21,8 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from train.runner import Evaluator, eval_plan
+
 try:  # pettingzoo is a core dependency; keep the import error readable
     from pettingzoo import ParallelEnv
 except ImportError as exc:  # pragma: no cover
@@ -198,7 +200,7 @@ def _Seedable(venv):  # noqa: N802 - a class built lazily (SB3 imported on use)
     return _seedable_cls()(venv)
 
 
-class MultiAgentEvaluator:
+class MultiAgentEvaluator(Evaluator):
     """Deterministic shared policy on every follower over the fixed (scenario, seed) plan.
 
     ``return``: sum over followers of the env reward; ``iae``: sum over followers and axes of
@@ -206,12 +208,10 @@ class MultiAgentEvaluator:
     """
 
     def __init__(self, spec: dict[str, Any], run: dict[str, Any]) -> None:
-        from train.runner import eval_plan
-
         self.plan = eval_plan(run)
         self.envs = {sc: make_residual_parallel(spec, run, sc, training=False) for sc, _ in self.plan}
 
-    def episode(self, env: ResidualParallelEnv, predict, seed: int) -> dict[str, Any]:
+    def episode(self, env: ResidualParallelEnv, predict, seed: int) -> dict[str, Any]:  # type: ignore[override]
         obs, infos = env.reset(seed=seed)
         ret = iae = tv = 0.0
         t_end, u_prev = 0.0, {}
@@ -235,21 +235,3 @@ class MultiAgentEvaluator:
             t_end = t
         return {"return": ret, "iae": iae, "ci": tv / max(t_end, 1e-12), "steps": n, "diverged": diverged}
 
-    def __call__(self, model: Any) -> dict[str, Any]:
-        from train.checkpoint import _vecnormalize
-
-        vn = _vecnormalize(model.get_env())
-
-        def predict(o):
-            a, _ = model.predict(vn.normalize_obs(o) if vn is not None else o, deterministic=True)
-            return a
-
-        rows = []
-        for sc, seed in self.plan:
-            m = self.episode(self.envs[sc], predict, seed)
-            m.update(scenario=sc, seed=seed)
-            rows.append(m)
-        out = {k: float(np.mean([r[k] for r in rows])) for k in ("return", "iae", "ci")}
-        out["return_std"] = float(np.std([r["return"] for r in rows]))
-        out["episodes"] = rows
-        return out

@@ -360,7 +360,13 @@ def episode_metrics(env: gym.Env, predict: Callable[[np.ndarray], np.ndarray], s
 
 
 class Evaluator:
-    """Deterministic evaluation of the model on the fixed plan (single envs, env reward)."""
+    """Deterministic evaluation of the model on the fixed plan (single envs, env reward).
+
+    ``episode(env, predict, seed) -> {"return", "iae", "ci", ...}`` scores one episode;
+    the multi-agent evaluator overrides it and shares the aggregation.
+    """
+
+    episode = staticmethod(episode_metrics)
 
     def __init__(self, spec: dict[str, Any], run: dict[str, Any]) -> None:
         self.plan = eval_plan(run)
@@ -384,7 +390,7 @@ class Evaluator:
 
         rows = []
         for sc, seed in self.plan:
-            m = episode_metrics(self.envs[sc], predict, seed)
+            m = self.episode(self.envs[sc], predict, seed)
             m.update(scenario=sc, seed=seed)
             rows.append(m)
         out = {k: float(np.mean([r[k] for r in rows])) for k in ("return", "iae", "ci")}
