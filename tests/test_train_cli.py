@@ -195,3 +195,32 @@ def test_action_penalty_pulls_residual_to_zero():
         r0 = plain.step(np.array([a], np.float32))[1]
         r1 = pen.step(np.array([a], np.float32))[1]
         assert r0 - r1 == pytest.approx(0.5 * 0.01 * min(abs(a), 1.0) ** 2, rel=1e-9)
+
+
+def test_best_model_exported_with_the_statistics_saved_with_it(tmp_path):
+    """best_model.zip pairs with vecnormalize_best.pkl (saved at the new best), never with the
+    run's final vecnormalize.pkl: one evaluation at 1024 steps (the first is always a new best),
+    then 512 more training steps that keep updating the running statistics."""
+    import pickle
+
+    out = tmp_path / "run"
+    args = {"env": RID, "algo": "ppo", "timesteps": 1536, "seed": 1, "n_envs": 2, "out": str(out),
+            "set": ["n_steps=256", "batch_size=128", "n_epochs=1", "eval_episodes=1", "normalize=true",
+                    "env_kwargs={duration: 2.0}", "eval_env_kwargs={duration: 1.0}"],
+            "eval_freq": 1024, "checkpoint_freq": 0, "progress": False}
+    _, code = runner.train(args, argv=["test"])
+    assert code == 0
+    best = pickle.loads((out / runner.BEST_VECNORMALIZE).read_bytes())
+    final = pickle.loads((out / "vecnormalize.pkl").read_bytes())
+    assert best.obs_rms.count < final.obs_rms.count  # statistics of the moment of the best
+    assert not np.allclose(best.obs_rms.mean, final.obs_rms.mean)
+    d_best = json.loads((runner.export_policy(out, tmp_path / "b", model_file="best_model.zip") / "policy.json").read_text())
+    d_final = json.loads((runner.export_policy(out, tmp_path / "f") / "policy.json").read_text())
+    np.testing.assert_array_equal(d_best["obs_norm"]["mean"], best.obs_rms.mean)
+    np.testing.assert_array_equal(d_best["obs_norm"]["var"], best.obs_rms.var)
+    np.testing.assert_array_equal(d_final["obs_norm"]["mean"], final.obs_rms.mean)
+    assert d_best["obs_norm_file"] == runner.BEST_VECNORMALIZE
+    # a normalised best model without its statistics is refused, not silently paired
+    (out / runner.BEST_VECNORMALIZE).unlink()
+    with pytest.raises(ConfigError, match="vecnormalize_best.pkl"):
+        runner.export_policy(out, tmp_path / "c", model_file="best_model.zip")

@@ -399,6 +399,27 @@ class Evaluator:
         return out
 
 
+BEST_VECNORMALIZE = "vecnormalize_best.pkl"
+
+
+def vecnormalize_file(model_file: str) -> str:
+    """The VecNormalize statistics that belong to ``model_file`` of a run folder:
+    ``best_model.zip`` -> ``vecnormalize_best.pkl`` (saved with it at the new best),
+    ``model.zip`` -> ``vecnormalize.pkl`` (saved at the end)."""
+    return BEST_VECNORMALIZE if Path(model_file).name == "best_model.zip" else "vecnormalize.pkl"
+
+
+def save_vecnormalize(model: Any, path: Path) -> bool:
+    """Pickle the model's VecNormalize wrapper (atomically) if it has one; True if written."""
+    import pickle
+
+    vn = ck._vecnormalize(model.get_env()) if model.get_env() is not None else None
+    if vn is None:
+        return False
+    ck.atomic_write(path, lambda f: pickle.dump(vn, f))
+    return True
+
+
 def make_eval_callback(run_dir: Path, evaluator: Evaluator, every: int, stopper: ck.GracefulExit):
     from stable_baselines3.common.callbacks import BaseCallback
 
@@ -430,6 +451,9 @@ def make_eval_callback(run_dir: Path, evaluator: Evaluator, every: int, stopper:
             self.logger.record("eval/mean_ci", rec["ci"])
             if rec["return"] > self.best:
                 self.best = rec["return"]
+                # the observation statistics the best model was evaluated (and trained) with:
+                # written first, so a best_model.zip never pairs with older statistics
+                save_vecnormalize(self.model, run_dir / BEST_VECNORMALIZE)
                 ck.atomic_write_path(run_dir / "best_model.zip", self.model.save)
 
     return _Eval()
@@ -673,11 +697,7 @@ def _run_segment(run_dir: Path, meta: dict[str, Any], cfg: dict[str, Any], args:
         else:
             ck.save_checkpoint(model, run_dir, extra())
             ck.atomic_write_path(run_dir / "model.zip", model.save)
-            if model.get_env() is not None and ck._vecnormalize(model.get_env()) is not None:
-                import pickle
-
-                vn = ck._vecnormalize(model.get_env())
-                ck.atomic_write(run_dir / "vecnormalize.pkl", lambda f: pickle.dump(vn, f))
+            save_vecnormalize(model, run_dir / "vecnormalize.pkl")
             final = evaluator(model)
             meta["final_eval"] = final
             meta["status"] = "done"
@@ -741,12 +761,16 @@ def export_policy(run_dir: str | Path, dest: str | Path, model_file: str = "mode
         desc["env_id"] = smc_gym.RESIDUAL_ENVS[spec["env_id"]][0] if spec["env_id"] in smc_gym.RESIDUAL_ENVS else spec["env_id"]
     else:
         desc["env_id"] = spec["env_id"]
-    vn_path = run_dir / "vecnormalize.pkl"
-    if cfg.get("normalize") and vn_path.exists():
+    vn_path = run_dir / vecnormalize_file(model_file)
+    if cfg.get("normalize"):
         import pickle
 
+        if not vn_path.exists():
+            raise ConfigError(f"{run_dir}: {model_file} was trained on normalised observations but "
+                              f"{vn_path.name} (its statistics) is missing")
         with open(vn_path, "rb") as f:  # the run's own file
             vn = pickle.load(f)
+        desc["obs_norm_file"] = vn_path.name
         desc["obs_norm"] = {"mean": vn.obs_rms.mean.tolist(), "var": vn.obs_rms.var.tolist(),
                             "epsilon": float(vn.epsilon), "clip_obs": float(vn.clip_obs)}
     dest.mkdir(parents=True, exist_ok=True)
