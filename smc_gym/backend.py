@@ -65,7 +65,20 @@ ARRAY = SimpleNamespace(
 
 
 def sig(x, a: float, xp=SCALAR):
-    """Signed power ``sign(x) * |x|**a`` (sign(0) = 0); ``a = 0`` gives ``sign(x)``."""
+    """Signed power ``sign(x) * |x|**a`` (sign(0) = 0); ``a = 0`` gives ``sign(x)``.
+
+    On floats the sign is taken by branching instead of multiplying by +-1.0: the same
+    value bit for bit (negation and multiplication by 1.0 are exact), a NaN stays NaN, and
+    it costs a third of the generic form (it runs up to a dozen times per control step).
+    """
+    if xp is SCALAR:
+        if a == 0.0:
+            return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else x * 0.0)
+        if x > 0.0:
+            return x**a
+        if x < 0.0:
+            return -((-x) ** a)
+        return x * 0.0  # 0 (sign(0) = 0), or NaN
     if a == 0.0:
         return xp.sign(x)
     return xp.sign(x) * xp.abs(x) ** a

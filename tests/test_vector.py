@@ -111,3 +111,33 @@ def test_vector_rejects_bad_actions():
         venv.step(np.zeros((3, 1)))
     with pytest.raises(ValueError, match="finite"):
         venv.step(np.array([[0.0], [np.nan]]))
+
+
+@pytest.mark.parametrize("env_id,scenario,_", CASES)
+def test_vector_equals_singles_when_episodes_end_at_different_times(env_id, scenario, _):
+    """Env 0 is driven at full actuation until it ends early (termination or divergence) and
+    restarts, so the envs' clocks differ: the hooks then get per-env time arrays instead of
+    the shared float time of synchronous episodes. Both paths must agree with single envs."""
+    N, steps = 3, 600
+    venv = gym.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point", scenario=scenario)
+    hi = venv.single_action_space.high
+    rng = np.random.default_rng(1)
+    actions = rng.uniform(-hi, hi, size=(steps, N, hi.shape[0])) * 0.1
+    actions[:, 0] = hi
+    obs, info = venv.reset(seed=5)
+    V = {"obs": [obs], "state": [info["state"]], "rew": [], "term": [], "trunc": []}
+    desync = False
+    for a in actions:
+        obs, r, te, tr, info = venv.step(a)
+        desync |= len(set(info["t"].tolist())) > 1
+        for k, v in (("obs", obs), ("state", info["state"]), ("rew", r), ("term", te), ("trunc", tr)):
+            V[k].append(v)
+    V = {k: np.array(v) for k, v in V.items()}
+    assert V["term"][:, 0].any() and desync  # env 0 ended early and the clocks differed
+    S = _singles(env_id, scenario, [5 + i for i in range(N)], actions, None)
+    for j in range(N):
+        np.testing.assert_allclose(V["obs"][:, j], S[j]["obs"], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(V["state"][:, j], S[j]["state"], rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(V["rew"][:, j], S[j]["rew"], rtol=1e-12, atol=1e-12)
+        np.testing.assert_array_equal(V["term"][:, j], S[j]["term"])
+        np.testing.assert_array_equal(V["trunc"][:, j], S[j]["trunc"])

@@ -285,12 +285,16 @@ class SMCEnv(gym.Env):
 
     def _info(self, control=None, t=None) -> dict:
         u = self._u if control is None else control
+        x, r = self._x, self._ref[0]
+        # one float64 buffer, handed out as four views (one array call instead of four)
+        flat = np.array([*x, *r, *u, *self._disturbance(self._t, x, u, self._ep, SCALAR)], dtype=np.float64)
+        i, j, k = len(x), len(x) + len(r), len(x) + len(r) + len(u)
         info = {
             "t": self._t if t is None else t,
-            "state": np.array(self._x, dtype=np.float64),
-            "reference": np.array(self._ref[0], dtype=np.float64),
-            "control": np.array(u, dtype=np.float64),
-            "disturbance": np.array(self._disturbance(self._t, self._x, u, self._ep, SCALAR), dtype=np.float64),
+            "state": flat[:i],
+            "reference": flat[i:j],
+            "control": flat[j:k],
+            "disturbance": flat[k:],
             "diverged": False,
         }
         info.update(self._extra_info())

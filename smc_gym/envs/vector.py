@@ -180,7 +180,7 @@ class SMCVectorEnv(VectorEnv):
             self._t[idx] = 0.0
             self._restack(idx)
 
-        t0 = self._t.copy()
+        t0 = self._batch_time()
         u_cmd = list(a.T)
         u, aux = p._actuate(u_cmd, t0, list(self._aux), self._ep_b, ARRAY)
         # the plant input object goes to the plant as the hook returned it (it may carry
@@ -214,9 +214,10 @@ class SMCVectorEnv(VectorEnv):
             self._u[:, ok] = u_arr[:, ok]
             self._k[ok] += 1
             self._t[ok] = self._k[ok] * self.dt
-        self._ref = self._ref_b(self._t, ARRAY)
-        obs = self._obs()
-        reward = _rows([p._reward(self._t, list(self._x), list(self._u), list(u_prev), self._ref, self._ep_b, ARRAY)], N)[0]
+        t1 = self._batch_time()
+        self._ref = self._ref_b(t1, ARRAY)
+        obs = self._obs(t1)
+        reward = _rows([p._reward(t1, list(self._x), list(self._u), list(u_prev), self._ref, self._ep_b, ARRAY)], N)[0]
         term_task = np.broadcast_to(np.asarray(p._termination(list(self._x), self._ref, ARRAY), dtype=bool), (N,))
         nonfinite = ~(np.isfinite(obs).all(axis=1) & np.isfinite(reward))
         diverged |= ok & nonfinite
@@ -234,18 +235,34 @@ class SMCVectorEnv(VectorEnv):
         self._done = terminated | truncated
         ctrl = u_arr.copy()
         ctrl[:, resetting] = 0.0
-        infos = self._infos(ctrl)
+        infos = self._infos(ctrl, t1)
         infos["diverged"] = diverged
         return obs_out, reward, terminated, truncated, infos
 
     # ------------------------------------------------------------------------ helpers
-    def _obs(self) -> np.ndarray:
-        comps = self.proto._observe(self._t, list(self._x), list(self._aux), list(self._u), self._ref, self._ep_b, ARRAY)
+    def _batch_time(self):
+        """The envs' time (s) as the hooks see it: one float when every env is at the same step.
+
+        That is the common case (envs reset together and run episodes of the same length: an
+        evaluation grid, the leaderboard, a benchmark). Terms that depend on t alone (the
+        plants' time-varying disturbances, event switches, RK4 stage times) are then computed
+        once for the batch instead of once per env, with the same values; the hooks broadcast
+        them. After unequal episode ends, t is the (N,) array of each env's own time.
+        """
+        k = self._k
+        if k[0] == k[-1] and (k == k[0]).all():
+            return float(self._t[0])
+        return self._t.copy()
+
+    def _obs(self, t=None) -> np.ndarray:
+        t = self._t if t is None else t
+        comps = self.proto._observe(t, list(self._x), list(self._aux), list(self._u), self._ref, self._ep_b, ARRAY)
         return _rows(comps, self.num_envs).T.copy()
 
-    def _infos(self, control: np.ndarray) -> dict:
+    def _infos(self, control: np.ndarray, t=None) -> dict:
         N = self.num_envs
-        dist = self.proto._disturbance(self._t, list(self._x), list(control), self._ep_b, ARRAY)
+        t = self._t if t is None else t
+        dist = self.proto._disturbance(t, list(self._x), list(control), self._ep_b, ARRAY)
         return {
             "t": self._t.copy(),
             "state": self._x.T.copy(),
