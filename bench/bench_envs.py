@@ -71,8 +71,11 @@ def single_rate(env_id: str, policy: str | None, seconds: float, repeats: int) -
     return _rate(run, seconds, repeats)
 
 
-def vector_rate(env_id: str, n_envs: int, policy: str | None, seconds: float, repeats: int) -> float:
+def vector_rate(env_id: str, n_envs: int, policy: str | None, seconds: float, repeats: int,
+                share_time: bool = True) -> float:
     venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point")
+    if not share_time:  # per-env time arrays, as after unequal episode ends
+        venv.unwrapped.share_time = False
     obs, _ = venv.reset(seed=0)
     pol = agents.make_policy(policy, venv) if policy else None
     a0 = np.zeros((n_envs,) + venv.single_action_space.shape)
@@ -121,6 +124,66 @@ def peer_vector(n_envs: int, seconds: float, repeats: int) -> float:
         return k * n_envs
 
     return _rate(run, seconds, repeats)
+
+
+PEER_SIZES = (256, 1024, 4096)
+# Peer figures of ../shared/ANCHORS.md (the issue's reference machine class, quiet, medians)
+ANCHOR_SINGLE = 162_000.0  # CartPole-v1 through gym.make, steps/s
+ANCHOR_VECTOR = {256: 5.8e6, 4096: 24e6}  # CartPoleVectorEnv env-steps/s
+# Issue #8 targets: single env + baseline as a ratio to CartPole-v1; batched N = 1024 + baseline
+# in env-steps/s on the reference machine
+SINGLE_TARGETS = {"smc_gym/CartPole-v0": 0.1, "smc_gym/QTRAttitude-v0": 0.25,
+                  "smc_gym/QuanserHover3DOF-v0": 0.25, "smc_gym/USVFormation-v0": 0.1}
+BATCH_TARGETS = {"smc_gym/CartPole-v0": 0.2e6, "smc_gym/QTRAttitude-v0": 1e6, "smc_gym/QuanserHover3DOF-v0": 1e6}
+
+
+def _vec_cls(env_id: str):
+    """The class the vector entry point builds (without building one)."""
+    import importlib
+
+    mod, name = gym.spec(env_id).vector_entry_point.split(":")
+    fn = getattr(importlib.import_module(mod), name)
+    from smc_gym.envs.vector import SMCVectorEnv
+
+    return SMCVectorEnv if fn.__module__ == "smc_gym.envs.vector" else fn
+
+
+def machine_factors(peer1: float, peers_vec: dict) -> dict:
+    """How much faster the ANCHORS machine ran each peer than this run did.
+
+    The factor is not one number: interpreter-bound work (one env, small batches) slowed more
+    here than array-bound work (large batches). At N = 1024, between the two ANCHORS sizes, the
+    geometric mean of the N = 256 and N = 4096 factors is used.
+    """
+    f = {"CartPole-v1": ANCHOR_SINGLE / peer1}
+    for n, v in ANCHOR_VECTOR.items():
+        f[f"CartPoleVectorEnv N={n}"] = v / peers_vec[n]
+    f["CartPoleVectorEnv N=1024 (geometric mean)"] = (f["CartPoleVectorEnv N=256"] * f["CartPoleVectorEnv N=4096"]) ** 0.5
+    return f
+
+
+def target_lines(rows: list, peer1: float, peerN: float, factors: dict) -> list:
+    """Issue #8's targets next to this run's figures, raw and converted through the peers."""
+    f1024 = factors["CartPoleVectorEnv N=1024 (geometric mean)"]
+    out = ["Issue #8 targets. Single env: the target is a ratio to CartPole-v1 measured in this run.",
+           "Batched: the targets are env-steps/s on the ANCHORS machine, which ran the peer",
+           f"CartPoleVectorEnv {f1024:.2f}x faster than this run did (N = 1024, interpolated between its",
+           "N = 256 and N = 4096 figures); so each batched target is also given as the same ratio to the peer.", "",
+           "| target | measured | ratio to peer | target as ratio | met |", "| --- | ---: | ---: | ---: | --- |"]
+    by = {row["env"]: row for row in rows if "error" not in row}
+    for env_id, t in SINGLE_TARGETS.items():
+        if env_id in by:
+            v = by[env_id]["single+baseline"]
+            out.append(f"| single + baseline, {env_id} >= {t}x CartPole-v1 | {v:,.0f} | {v / peer1:.3f} | {t:.3f} | "
+                       f"{'yes' if v / peer1 >= t else 'no'} |")
+    for env_id, t in BATCH_TARGETS.items():
+        row = by.get(env_id, {})
+        if "N=1024+baseline" in row:
+            v, tr = row["N=1024+baseline"], t / (f1024 * peerN)
+            out.append(f"| N = 1024 + baseline, {env_id} >= {t / 1e6:g} M/s (reference machine) | {v:,.0f} | "
+                       f"{v / peerN:.3f} | {tr:.3f} | {'yes' if v / peerN >= tr else 'no'} as a ratio; "
+                       f"{'yes' if v >= t else 'no'} in absolute terms here |")
+    return out
 
 
 def usv_fleet(n: int):
@@ -176,7 +239,8 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     s, r = args.seconds, args.repeats
     peer1 = peer_single(s, r)
-    peerN = peer_vector(1024, s, r)
+    peers_vec = {n: peer_vector(n, s, r) for n in PEER_SIZES}
+    peerN = peers_vec[1024]
     rows = []
     envs = [e for e in (args.envs or smc_gym.ENVS) if e in smc_gym.ENVS]
     for env_id in envs:
@@ -194,6 +258,8 @@ def main(argv=None) -> int:
             if has_vec:
                 row[f"N={n}"] = vector_rate(env_id, n, None, s, r)
                 row[f"N={n}+baseline"] = vector_rate(env_id, n, pol, s, r)
+        if has_vec and 1024 in args.sizes and hasattr(_vec_cls(env_id), "share_time"):
+            row["N=1024+baseline, per-env time"] = vector_rate(env_id, 1024, pol, s, r, share_time=False)
         rows.append(row)
     usv_rows = []
     if args.envs is None or "usv_formation_v0" in (args.envs or []):
@@ -211,8 +277,10 @@ def main(argv=None) -> int:
         "smc_gym": smc_gym.__version__,
         "machine": f"{platform.machine()}, {__import__('os').cpu_count()} cores",
         "peer CartPole-v1 (gym.make) steps/s": peer1,
-        "peer CartPoleVectorEnv N=1024 env-steps/s": peerN,
+        **{f"peer CartPoleVectorEnv N={n} env-steps/s": v for n, v in peers_vec.items()},
     }
+    factors = machine_factors(peer1, peers_vec)
+    meta["machine factor (ANCHORS figure / this run's peer)"] = ", ".join(f"{k} {v:.2f}" for k, v in factors.items())
     lines = ["# smc-gym benchmark", "", f"Command: `python -m bench.bench_envs --seconds {s} --repeats {r}`", ""]
     lines += [f"- {k}: {v:,.0f}" if isinstance(v, float) else f"- {k}: {v}" for k, v in meta.items()]
     lines += ["", "Single env through gym.make (steps/s; ratio to CartPole-v1 in the same run):", "",
@@ -245,6 +313,15 @@ def main(argv=None) -> int:
             else:
                 lines.append(f"| {u['followers']} | {u['env']:,.0f} | {u['env'] / peer1:.3f} | "
                              f"{u['env+baseline']:,.0f} | {u['env+baseline'] / peer1:.3f} |")
+    stag = [row for row in rows if "N=1024+baseline, per-env time" in row]
+    if stag:
+        lines += ["", "N = 1024 + baseline when the envs' clocks differ (after unequal episode ends the hooks get",
+                  "per-env time arrays instead of one shared float time; same values):", "",
+                  "| env | shared time | per-env time |", "| --- | ---: | ---: |"]
+        for row in stag:
+            a, b = row["N=1024+baseline"], row["N=1024+baseline, per-env time"]
+            lines.append(f"| {row['env']} | {a:,.0f} ({a / peerN:.3f}) | {b:,.0f} ({b / peerN:.3f}) |")
+    lines += ["", *target_lines(rows, peer1, peerN, factors)]
     text = "\n".join(lines) + "\n"
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)

@@ -35,6 +35,9 @@ class SMCVectorEnv(VectorEnv):
     """N envs of one smc_gym plant stepped together; see the module docstring."""
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    #: hand the hooks one float time while every env is at the same step (see _batch_time);
+    #: False always passes per-env time arrays (same values; for benchmarks and debugging)
+    share_time: bool = True
 
     def __init__(self, env_cls: type[SMCEnv], num_envs: int, **kwargs: Any) -> None:
         if int(num_envs) != num_envs or num_envs < 1:
@@ -250,7 +253,7 @@ class SMCVectorEnv(VectorEnv):
         them. After unequal episode ends, t is the (N,) array of each env's own time.
         """
         k = self._k
-        if k[0] == k[-1] and (k == k[0]).all():
+        if self.share_time and k[0] == k[-1] and (k == k[0]).all():
             return float(self._t[0])
         return self._t.copy()
 
