@@ -14,7 +14,7 @@ ENVS: dict[str, tuple[str, str | None]] = {
     "smc_gym/CartPole-v0": ("smc_gym.envs.cartpole:CartPoleEnv", "smc_gym.envs.vector:make_cartpole_vec"),
     "smc_gym/QTRAttitude-v0": ("smc_gym.envs.qtr:QTRAttitudeEnv", "smc_gym.envs.vector:make_qtr_vec"),
     "smc_gym/QuanserHover3DOF-v0": ("smc_gym.envs.hover:QuanserHoverEnv", "smc_gym.envs.vector:make_hover_vec"),
-    "smc_gym/USVFormation-v0": ("smc_gym.envs.usv_single:USVFormationGymEnv", None),
+    "smc_gym/USVFormation-v0": ("smc_gym.envs.usv_single:USVFormationGymEnv", "smc_gym.envs.usv_vector:USVFormationVectorEnv"),
 }
 
 # residual id -> (base env id, default base policy, scale per action entry, agent_period)

@@ -1,0 +1,363 @@
+"""Native vector env of the USV formation's single-agent view (``smc_gym/USVFormation-v0``).
+
+``gym.make_vec("smc_gym/USVFormation-v0", num_envs=N, vectorization_mode="vector_entry_point",
+**kwargs)`` builds a :class:`USVFormationVectorEnv`: N copies of
+:class:`~smc_gym.envs.usv_single.USVFormationGymEnv` stepped together, with every kwarg of the
+single env (``scenario``, ``dt``, ``substeps``, ``duration``, ``disturbance_scale`` including
+``"random"``, ``deltaD_mode``).
+
+One copy of the equations: the plant is :func:`smc_gym.dynamics.usv.make_rhs` with
+``xp = tp = ARRAY`` (no memo: the envs' times differ after an autoreset) and the measured
+acceleration :func:`smc_gym.dynamics.usv.accel`, evaluated on state components of shape
+(n, N) (n followers, N envs); the times (N,) and the disturbance scales (N,) broadcast over
+the followers, so tau_w(t) is evaluated once per env and stage. The observation, reward and
+info formulas are those of :mod:`smc_gym.envs.usv_formation`, written over (3, N) blocks in
+the same order of operations; a test checks N vector envs against N single envs to 1e-12.
+
+Randomness per env, as in the single env: env i is seeded with ``seed + i`` and draws, at
+every (auto)reset from its own generator, the scenario's initial state, the leader, then the
+disturbance scale when ``disturbance_scale="random"``.
+
+Autoreset: Gymnasium's ``NEXT_STEP`` mode (as :class:`smc_gym.envs.vector.SMCVectorEnv`).
+When env i ends at step t, the call at step t + 1 ignores its action, resets it and returns
+its first observation with reward 0 and terminated = truncated = False. A batched policy
+(``agents.make_policy("usv/asofntsmc", venv)``) should ``reset(indices)`` those envs before
+acting on that observation (:func:`smc_gym.rollout.run_batched` does it).
+``reset(options={"reset_mask": mask})`` resets only the masked envs (Gymnasium 1.x).
+
+Divergence (a non-finite state or acceleration, or a state beyond ``STATE_BOUNDS``) ends that
+env's episode as in the single env: terminated, reward 0, the last finite observation, and
+``info["diverged"]`` / ``info["termination"]`` set. Nothing non-finite leaves the env.
+
+Infos follow Gymnasium's vector convention (what ``SyncVectorEnv`` builds from the single
+envs' infos): every key holds an array over the envs and ``"_key"`` its boolean mask; the
+per-agent dicts sit under ``"agents"`` the same way. ``"termination"`` (an object array of
+reasons) appears only when some env diverged, masked to those envs.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from smc_gym.backend import ARRAY
+from smc_gym.dynamics import usv as dyn
+from smc_gym.dynamics.integrators import rk4
+from smc_gym.envs.usv_formation import (
+    DS_RANGE,
+    EFFORT_WEIGHT,
+    OWN,
+    SLOT,
+    STATE_BOUNDS,
+    TAU_MAX,
+    Z_SCALE,
+)
+from smc_gym.envs.usv_single import USVFormationGymEnv
+from smc_gym.errors import InvalidActionError
+from smc_gym.scenarios import set_index, stack
+
+
+class USVFormationVectorEnv(VectorEnv):
+    """N USV formation envs (single-agent view) stepped together; see the module docstring.
+
+    Action (N, 3 n): row i is env i's [tau_1, ..., tau_n] (body frame, N, N, N m), clipped to
+    the single env's Box; a wrong shape/dtype or a non-finite entry raises
+    ``InvalidActionError``. Observation (N, n n_obs): row i is env i's single-env observation.
+    """
+
+    metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+
+    def __init__(self, num_envs: int = 1, scenario: Any = None, **kwargs: Any) -> None:
+        if isinstance(num_envs, bool) or int(num_envs) != num_envs or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        kwargs.pop("render_mode", None)
+        self.num_envs = N = int(num_envs)
+        self.proto = USVFormationGymEnv(scenario, **kwargs)  # configuration and spaces; never stepped
+        par = self.proto.par
+        self.par = par
+        self.env_id = self.proto.env_id + f" (vector, N={N})"
+        self.dt, self.max_steps, self.substeps = par.dt, par.max_steps, par.substeps
+        self.duration, self.scenario, self.cfg = par.duration, par.scenario, par.cfg
+        self.agents = list(self.proto.agents)
+        self.n_followers = n = self.proto.n_followers
+        self.position_index = self.proto.position_index
+        self.n_obs = self.proto.n_obs
+        self.single_observation_space = self.proto.observation_space
+        self.single_action_space = self.proto.action_space
+        self.observation_space = batch_space(self.single_observation_space, N)
+        self.action_space = batch_space(self.single_action_space, N)
+        self._low, self._high = self.proto._act_low, self.proto._act_high
+
+        # the graph as data: per follower, (node j, w_ij, E_ij column) in slot order
+        offs = par._offsets
+        self._slots = []
+        for i in range(n):
+            e_i = offs[i]
+            row = []
+            for j, w in zip(par._neigh[i], par._weights[i]):
+                e_ij = e_i if j == 0 else [e_i[c] - offs[j - 1][c] for c in range(3)]
+                row.append((j, w, np.array(e_ij, dtype=np.float64)[:, None]))
+            self._slots.append(row)
+        self._offs_b = np.array(offs, dtype=np.float64).T[:, :, None]  # E_iL as (3, n, 1)
+        # observation template (rows = observation entries of all followers, columns = envs):
+        # the presence flags and weights are constant, unused slots stay zero
+        n_obs, d_max = self.n_obs, par.nominal.max_in_degree
+        self._template = np.zeros((n * n_obs, N))
+        for i, row in enumerate(self._slots):
+            for k, (j, w, _) in enumerate(row):
+                b = i * n_obs + OWN + SLOT * k
+                self._template[b] = 1.0
+                self._template[b + 1] = 1.0 if j == 0 else 0.0
+                self._template[b + 2] = w
+        self._jerk_row = OWN + SLOT * d_max
+        self._zs = np.array(Z_SCALE)[:, None]
+        self._tmax = np.array(TAU_MAX)[:, None]
+        self._bounds = np.array(STATE_BOUNDS)[:, None, None]
+        self._dmode = dyn.deltad_mode_code(self.cfg["deltaD_mode"])
+        self._ds = np.zeros(N)  # disturbance scale per env; the rhs closure reads it in place
+        self._f = dyn.make_rhs(par._true, self._ds, self._dmode, ARRAY, ARRAY, memo=False)
+        self._rngs: list[np.random.Generator] = []
+
+    @property
+    def nominal(self) -> Any:
+        return self.par.nominal
+
+    # ------------------------------------------------------------------------- resets
+    def _draw(self, idx, x: np.ndarray) -> None:
+        """New episodes for envs ``idx`` from their own generators, in the single env's order
+        of draws: initial state, leader, disturbance scale ("random"). Writes x (6, n, N)."""
+        sc, n = self.scenario, self.n_followers
+        ds_cfg = self.cfg["disturbance_scale"]
+        for i in idx:
+            rng = self._rngs[i]
+            x0 = np.asarray(sc.initial_state.sample(rng), dtype=np.float64)
+            leader = sc.reference.sample(rng)
+            ds = float(rng.uniform(*DS_RANGE)) if ds_cfg == "random" else float(ds_cfg)
+            x[:, :, i] = x0.reshape(n, 6).T
+            self._ds[i] = ds
+            self._leaders[i] = leader
+            if self._lead_b is not None:
+                set_index(self._lead_b, i, leader)
+
+    def reset(self, *, seed: int | list | None = None, options: dict | None = None):
+        N, n = self.num_envs, self.n_followers
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            super().reset(seed=int(seed))
+            seeds = [int(seed) + i for i in range(N)]
+        elif seed is None:
+            seeds = [None] * N
+        else:
+            seeds = list(seed)
+            if len(seeds) != N:
+                raise ValueError(f"{self.env_id}: need {N} seeds, got {len(seeds)}")
+        mask = None if options is None else options.get("reset_mask")
+        if mask is not None:
+            if not self._rngs:
+                raise gym.error.ResetNeeded(f"{self.env_id}: reset() all envs once before a masked reset")
+            mask = np.asarray(mask)
+            if mask.shape != (N,) or mask.dtype != np.bool_ or not mask.any():
+                raise ValueError(
+                    f"{self.env_id}: options['reset_mask'] must be a bool array of shape ({N},) with a True entry, "
+                    f"got {mask!r}"
+                )
+            idx = np.flatnonzero(mask)
+            for i in idx:
+                if seeds[i] is not None:
+                    self._rngs[i] = seeding.np_random(seeds[i])[0]
+        else:
+            mask = np.ones(N, dtype=bool)
+            idx = np.arange(N)
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+            self._x = np.zeros((6, n, N))
+            self._u = np.zeros((3, n, N))
+            self._acc = np.zeros((3, n, N))
+            self._k = np.zeros(N, dtype=np.int64)
+            self._t = np.zeros(N)
+            self._done = np.zeros(N, dtype=bool)
+            self._leaders = [None] * N
+            self._lead_b = None
+            self._lead = None
+            self._last_obs = np.zeros((N, n * self.n_obs))
+        x = self._x.copy()
+        self._draw(idx, x)
+        if self._lead_b is None:
+            self._lead_b = stack(self._leaders)
+        u = np.where(mask[None, None], 0.0, self._u)
+        k = np.where(mask, 0, self._k)
+        t = np.where(mask, 0.0, self._t)
+        with np.errstate(all="ignore"):
+            acc = self._measure(t, x, u)
+        self._commit(mask, x, u, acc, k, t)
+        obs = self._observe()
+        obs = np.where(mask[:, None], obs, self._last_obs)
+        self._last_obs = obs.copy()
+        self._done = self._done & ~mask
+        return obs, self._infos(mask, np.zeros(N, dtype=bool), None)
+
+    # --------------------------------------------------------------------------- step
+    def step(self, actions):
+        if not self._rngs:
+            raise gym.error.ResetNeeded(f"{self.env_id}: call reset() before step()")
+        N, n = self.num_envs, self.n_followers
+        a = self._check(actions)
+        resetting = self._done
+        live = ~resetting
+        # U[c, f, e] = a[e, 3 f + c]
+        u = np.ascontiguousarray(a.T.reshape(n, 3, N).transpose(1, 0, 2))
+        with np.errstate(all="ignore"):
+            x = np.array(rk4(self._f, self._t, list(self._x), list(u), self.dt, self.substeps))
+            k = self._k + 1
+            if resetting.any():
+                idx = np.flatnonzero(resetting)
+                self._draw(idx, x)
+                u[:, :, idx] = 0.0
+                k[idx] = 0
+            t = k * self.dt
+            nonfinite = ~np.isfinite(x).all(axis=(0, 1))
+            beyond = (np.abs(x) > self._bounds).any(axis=(0, 1)) & ~nonfinite
+            acc = self._measure(t, x, u)
+            nonfinite |= ~np.isfinite(acc).all(axis=(0, 1)) & ~beyond
+        diverged = (nonfinite | beyond) & live
+        ok = ~diverged
+        self._commit(ok, x, u, acc, k, t)
+        obs = self._observe()
+        rew = self._rewards()
+        if diverged.any():
+            obs[diverged] = self._last_obs[diverged]
+        self._last_obs = obs.copy()
+        fresh = live & ok
+        rew = np.where(fresh, rew, 0.0)
+        terminated = diverged
+        truncated = fresh & (self._k >= self.max_steps)
+        self._done = terminated | truncated
+        reason = None
+        if diverged.any():  # the single env's order of checks: non-finite state, bounds, acceleration
+            reason = np.full(N, None, dtype=object)
+            reason[diverged] = np.where(beyond[diverged], "state_bounds", "non_finite").tolist()
+        return obs, rew, terminated, truncated, self._infos(np.ones(N, dtype=bool), diverged, reason)
+
+    def _check(self, actions) -> np.ndarray:
+        N, m = self.num_envs, 3 * self.n_followers
+        try:
+            a = np.asarray(actions)
+        except Exception as exc:  # noqa: BLE001 - anything unconvertible is a bad action
+            raise InvalidActionError(f"{self.env_id}: actions must be a real array of shape {(N, m)}") from exc
+        if a.dtype.kind not in "iuf" or a.shape != (N, m):
+            raise InvalidActionError(
+                f"{self.env_id}: actions must be a real array of shape {(N, m)} (row i: env i's followers' "
+                f"body-frame [tau_u, tau_v, tau_r] stacked in the order {self.agents}), got shape "
+                f"{getattr(a, 'shape', None)} dtype {a.dtype}"
+            )
+        a = a.astype(np.float64, copy=False)
+        fin = np.isfinite(a).all(axis=1)
+        if not fin.all():
+            raise InvalidActionError(f"{self.env_id}: actions must be finite; envs {np.flatnonzero(~fin).tolist()} are not")
+        return np.minimum(np.maximum(a, self._low), self._high)
+
+    # ------------------------------------------------------------------------ helpers
+    def _measure(self, t, x, u) -> np.ndarray:
+        """a_i = etaddot_i at (t, x) under the applied u, the single env's _measure_acc."""
+        xd = self._f(t, x, u)
+        return np.array(dyn.accel(np.cos(x[2]), np.sin(x[2]), xd[3:6], x[3:6]))
+
+    def _commit(self, ok, x, u, acc, k, t) -> None:
+        """Take the new state of the envs in ``ok``; the others keep the last finite state,
+        leader and acceleration but take the applied control and the new time (single env)."""
+        lead = self._lead_b(t, ARRAY)
+        lead = np.array([*lead, self._lead_b.jerk(t, ARRAY)])  # (4, 3, N): eta_L and 3 derivatives
+        if ok.all() or self._lead is None:
+            self._x, self._acc, self._lead = x, acc, lead
+        else:
+            self._x = np.where(ok, x, self._x)
+            self._acc = np.where(ok, acc, self._acc)
+            self._lead = np.where(ok, lead, self._lead)
+        self._u, self._k, self._t = u, k, t
+
+    def _observe(self) -> np.ndarray:
+        """Observations (N, n n_obs) and z (3, n, N), as USVFormationParallelEnv._observations."""
+        x, acc = self._x, self._acc
+        c, s = np.cos(x[2]), np.sin(x[2])
+        etad = np.array([c * x[3] - s * x[4], s * x[3] + c * x[4], x[5]])
+        lead = self._lead
+        o = self._template.copy()
+        n_obs, jr = self.n_obs, self._jerk_row
+        z_all = np.empty((3, self.n_followers, self.num_envs))
+        for i, row in enumerate(self._slots):
+            b0 = i * n_obs
+            eta = x[0:3, i]
+            o[b0:b0 + 3] = eta
+            o[b0 + 3:b0 + 6] = etad[:, i]
+            o[b0 + 6:b0 + 9] = acc[:, i]
+            z = eta
+            for k, (j, w, e_ij) in enumerate(row):
+                if j == 0:
+                    eta_j, etad_j, a_j = lead[0], lead[1], lead[2]
+                else:
+                    eta_j, etad_j, a_j = x[0:3, j - 1], etad[:, j - 1], acc[:, j - 1]
+                p = eta_j + e_ij
+                z = z - w * p
+                b = b0 + OWN + SLOT * k
+                o[b + 3:b + 6] = p
+                o[b + 6:b + 9] = etad_j
+                o[b + 9:b + 12] = a_j
+            o[b0 + jr:b0 + jr + 3] = lead[3]
+            o[b0 + jr + 3] = self._t
+            z_all[:, i] = z
+        self._z = z_all
+        return o.T.copy()
+
+    def _rewards(self) -> np.ndarray:
+        """Sum over followers of -dt [sum_c (z_c / zs_c)^2 + 0.01 sum_c (tau_c / tau_max_c)^2]."""
+        qz = (self._z / self._zs[:, :, None]) ** 2
+        qu = (self._u / self._tmax[:, :, None]) ** 2
+        r_i = -self.dt * ((qz[0] + qz[1] + qz[2]) + EFFORT_WEIGHT * (qu[0] + qu[1] + qu[2]))  # (n, N)
+        total = r_i[0]
+        for i in range(1, self.n_followers):
+            total = total + r_i[i]
+        return total
+
+    def _infos(self, mask: np.ndarray, diverged: np.ndarray, reason: np.ndarray | None) -> dict:
+        """The single envs' infos batched as SyncVectorEnv batches them (values, ``_key`` masks)."""
+        N, n = self.num_envs, self.n_followers
+        x, t, ds = self._x, self._t, self._ds
+        tw = dyn.tau_w(t, ARRAY)
+        dd = dyn.delta_d(x[3], x[4], x[5], self._dmode, ARRAY)
+        dist = np.empty((6, n, N))
+        for c in range(3):
+            dist[c] = ds * tw[c]
+            dist[3 + c] = ds * dd[c]
+        ref = self._lead[0][:, None, :] + self._offs_b  # eta_L + E_iL, (3, n, N)
+        per = {  # (k, n, N) arrays -> (N, n, k)
+            "state": x, "reference": ref, "formation_error": self._z, "control": self._u,
+            "disturbance": dist, "acceleration": self._acc,
+        }
+        per = {key: np.ascontiguousarray(v.transpose(2, 1, 0)) for key, v in per.items()}
+        def entry(values: dict) -> dict:
+            out: dict[str, Any] = {}
+            for key, v in values.items():
+                out[key] = v
+                out["_" + key] = mask.copy()
+            if reason is not None:
+                out["termination"] = reason.copy()
+                out["_termination"] = diverged & mask
+            return out
+
+        agents: dict[str, Any] = {}
+        for i, ag in enumerate(self.agents):
+            d = {"t": t.copy()}
+            d.update({key: v[:, i].copy() for key, v in per.items()})
+            d["disturbance_scale"] = ds.copy()
+            d["diverged"] = diverged.copy()
+            agents.update({ag: entry(d), "_" + ag: mask.copy()})
+        top = {"t": t.copy(), "diverged": diverged.copy()}
+        top.update({key: v.reshape(N, -1) for key, v in per.items()})
+        top["disturbance_scale"] = ds.copy()
+        out = entry(top)
+        # SyncVectorEnv's key order: the single env's info order
+        out["agents"], out["_agents"] = agents, mask.copy()
+        return out
