@@ -72,6 +72,17 @@ class USVPolicy(ComponentPolicy):
         self.state: list = []
         self.reset()
 
+    def reset(self, indices: Any = None) -> None:
+        """Reset all internal states, or those of the selected envs of a batch.
+
+        Batched states can be views of the last observation (ASOFNTSMC keeps the slots' a_j
+        rows as the next step's a_j,prev): they are copied before selected entries are
+        overwritten, so resetting after an autoreset never writes into the caller's array.
+        """
+        if indices is not None and self.num_envs is not None and self.state:
+            self.state = [np.array(c, dtype=np.float64) for c in self.state]
+        super().reset(indices)
+
     # ------------------------------------------------------------ observation parsing
     def parse(self, o):
         """(eta, etadot, a, slots, jerk_L): slots = [(present, is_leader, w, P, V, A)] per slot."""
