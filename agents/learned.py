@@ -15,7 +15,10 @@ Policies act on the PLAIN env's observation (``smc_gym/CartPole-v0``, ...):
 
 * ``residual``: runs its base SMC inside, exactly as :class:`smc_gym.wrappers.ResidualSMC`:
   the base is called every control step, the agent every ``agent_period`` steps (its action
-  held in between), ``u = clip(u_base + scale * clip(a, -1, 1), low, high)``;
+  held in between), ``u = clip(u_base + scale * clip(a, -1, 1), low, high)``; the USV one is
+  per follower (``agent="usv_1"`` on the PettingZoo env), and on the stacked single-agent view
+  (``smc_gym/USVFormation-v0``, no ``agent``) it acts for each follower on its own slice of
+  the observation, as the parameter-shared training did;
 * ``rl``: maps the observation to the physical action (``low + (a + 1)(high - low)/2``).
 
 Actions are deterministic (the mean of the Gaussian / the actor's output).
@@ -118,7 +121,15 @@ class ResidualPolicy:
         self.base = agents.make_policy(self.base_name, env) if agent is None else agents.make_policy(self.base_name, env, agent=agent)
         box = _action_box(env, agent)
         self._low, self._high = np.asarray(box.low, np.float64), np.asarray(box.high, np.float64)
-        self.scale = np.broadcast_to(np.asarray(r["scale"], dtype=np.float64), self._high.shape).copy()
+        scale = np.asarray(r["scale"], dtype=np.float64)
+        # a per-follower (parameter-shared) residual on the stacked single-agent USV view:
+        # the one actor acts for every follower on its own slice of the observation
+        n_f = getattr(getattr(env, "unwrapped", env), "n_followers", None)
+        act_dim = int(self.actor.meta["act_dim"])
+        self._followers = int(n_f) if agent is None and n_f and int(n_f) > 1 and act_dim * int(n_f) == self._high.shape[-1] else None
+        if self._followers:
+            scale = np.tile(np.broadcast_to(scale, (act_dim,)), self._followers)
+        self.scale = np.broadcast_to(scale, self._high.shape).copy()
         self.period = int(r["agent_period"])
         self.base_action_in_obs = bool(r.get("base_action_in_obs", True))
         self.num_envs = getattr(env, "num_envs", None)
@@ -137,6 +148,14 @@ class ResidualPolicy:
     def act(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64)
         u_base = np.asarray(self.base.act(obs), dtype=np.float64)
+        if self._followers and self.num_envs is None:
+            n = self._followers
+            o_f, u_f = obs.reshape(n, -1), (u_base / self._high).reshape(n, -1)
+            if self._k % self.period == 0 or self._delta is None:
+                a_obs = np.concatenate([o_f, u_f], axis=-1) if self.base_action_in_obs else o_f
+                self._delta = self.scale * self.actor(a_obs).reshape(-1)
+            self._k += 1
+            return np.minimum(np.maximum(u_base + self._delta, self._low), self._high)
         agent_obs = np.concatenate([obs, u_base / self._high], axis=-1) if self.base_action_in_obs else obs
         if self.num_envs is None:
             if self._k % self.period == 0 or self._delta is None:

@@ -2,6 +2,7 @@
 reproduced, and the acceptance of issue #6 measured against the base SMC."""
 
 import json
+import math
 
 import gymnasium as gym
 import numpy as np
@@ -11,6 +12,7 @@ import torch
 import agents
 import smc_gym  # noqa: F401
 from agents import learned
+from smc_gym.errors import ConfigError
 from train import runner
 
 SHIPPED = [(plant, kind, d) for plant in ("cartpole", "qtr", "hover", "usv") for kind, d in learned.shipped_folders(plant).items()]
@@ -72,37 +74,133 @@ def test_zero_actor_residual_reproduces_base(monkeypatch):
         o, *_ = env.step(u)
 
 
+# ------------------------------------------------------------------ recorded evaluation
+def _slow_requested(request) -> bool:
+    return "slow" in (request.config.getoption("-m") or "")
+
+
+def _rec(folder):
+    return json.loads((folder / "eval.json").read_text())
+
+
+def _first_row(rec):
+    return next(r for r in rec["rows"] if r["policy"] == rec["policy"])
+
+
+REPRO_KEYS = ("primary", "ci")  # the primary metric and the chattering index
+
+
+@pytest.mark.parametrize("plant,kind,folder", SHIPPED, ids=IDS)
+def test_recorded_eval_seeds_are_not_training_seeds(plant, kind, folder):
+    """eval.json's seeds lie outside the run's training seed range and its periodic-evaluation plan."""
+    rec, run = _rec(folder), json.loads((folder / "run.json").read_text())
+    lo, hi = run["seeds"]["train_seed_range"]
+    used = set(range(lo, hi)) | {s for _, s in run["seeds"]["eval_plan"]}
+    seeds = {r["seed"] for r in rec["rows"]}
+    assert seeds == set(rec["seeds"]) and not seeds & used, (seeds, lo, hi)
+    assert rec["primary_metric"] == {"cartpole": "iae", "qtr": "ise", "hover": "mqe", "usv": "iae"}[plant]
+    assert rec["tolerance"]["rtol"] <= 1e-6
+
+
+def test_record_refuses_training_seeds(tmp_path):
+    folder = learned.shipped_folders("cartpole")["residual"]
+    (tmp_path / "run.json").write_text((folder / "run.json").read_text())
+    with pytest.raises(ConfigError, match="used in training"):
+        runner.record_shipped_eval("cartpole", "residual", folder=tmp_path, seeds=(0, 200000))
+
+
 @pytest.fixture(scope="module")
-def fresh_rows():
-    """Re-run every shipped policy (and its base) over the recorded settings."""
+def first_rows():
+    """Each shipped policy re-run on the first recorded (setting, seed) of its eval.json."""
     out = {}
     for plant, kind, folder in SHIPPED:
-        rec = json.loads((folder / "eval.json").read_text())
-        names = [rec["policy"]] + ([rec["base"]] if rec.get("base") else [])
-        settings = []
-        for r in rec["rows"]:
-            if r["setting"] not in settings:
-                settings.append(r["setting"])
-        out[plant, kind] = (rec, runner.grid_eval(plant, names, seeds=[0], settings=settings))
+        rec = _rec(folder)
+        old = _first_row(rec)
+        out[plant, kind] = (rec, old, runner.policy_episode(runner.PLAIN_IDS[plant], old["policy"], old["setting"], old["seed"]))
     return out
 
 
 @pytest.mark.parametrize("plant,kind,folder", SHIPPED, ids=IDS)
-def test_recorded_metrics_reproduced(fresh_rows, plant, kind, folder):
-    rec, rows = fresh_rows[plant, kind]
+def test_recorded_metrics_reproduced(first_rows, plant, kind, folder):
+    """The shipped policy loads and reproduces its recorded primary metric and chattering index
+    (rtol 1e-6, stated in eval.json) on one recorded evaluation seed; the whole grid: -m slow."""
+    rec, old, new = first_rows[plant, kind]
     tol = rec["tolerance"]
-    assert len(rows) == len(rec["rows"])
-    for old, new in zip(rec["rows"], rows):
-        assert old["setting"] == new["setting"] and old["policy"] == new["policy"]
-        for k in ("iae", "ci", "return"):
+    for k in REPRO_KEYS:
+        assert new[k] == pytest.approx(old[k], rel=tol["rtol"], abs=tol["atol"]), (old["setting"], k)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("plant,kind,folder", SHIPPED, ids=IDS)
+def test_recorded_grid_reproduced(request, plant, kind, folder):
+    if not _slow_requested(request):
+        pytest.skip("whole recorded grid: run with -m slow")
+    rec = _rec(folder)
+    tol = rec["tolerance"]
+    for old in rec["rows"]:
+        new = runner.policy_episode(runner.PLAIN_IDS[plant], old["policy"], old["setting"], old["seed"])
+        for k in REPRO_KEYS:
             assert new[k] == pytest.approx(old[k], rel=tol["rtol"], abs=tol["atol"]), (old["setting"], old["policy"], k)
 
 
-def _pairs(rows, policy, base):
-    by = {}
-    for r in rows:
-        by.setdefault(json.dumps(r["setting"], sort_keys=True), {})[r["policy"]] = r
-    return [(json.loads(k), v[policy], v[base]) for k, v in by.items()]
+def test_acceptance_grids_cover_the_trained_ranges():
+    """Each paper scenario x disturbance factor {0, 1, 2} x the plant's parameter range; the
+    factor multiplies the scenario's OWN disturbance_scale (qtr_step_paper_scale: pi/180)."""
+    from smc_gym.scenarios import get_scenario
+
+    A = runner.ACCEPTANCE_SETTINGS
+    assert len(A["cartpole"]) == 18 and len(A["qtr"]) == 18 and len(A["hover"]) == 45 and len(A["usv"]) == 9
+    deg = math.pi / 180.0
+    own = get_scenario("qtr_step_paper_scale", "qtr").settings["disturbance_scale"]
+    assert own == pytest.approx(deg)
+    for sc, base_ds in (("qtr_step", 1.0), ("qtr_step_paper_scale", deg)):
+        got = sorted({st["disturbance_scale"] for st in A["qtr"] if st["scenario"] == sc})
+        assert got == pytest.approx([0.0, base_ds, 2.0 * base_ds])
+    assert {st["inertia_scale"] for st in A["qtr"]} == {0.82, 1.0, 1.18}
+    assert {st["inertia_scale"] for st in A["hover"]} == {0.85, 1.0, 1.15}
+    assert {st["disturbance_scale"] for st in A["hover"] + A["usv"]} == {0.0, 1.0, 2.0}
+    assert {st["scenario"] for st in A["hover"]} == set(runner.PAPER_SCENARIOS["hover"])
+    # the env runs the scenario's Delta M scaled as intended
+    st = next(s for s in A["qtr"] if s["scenario"] == "qtr_step_paper_scale" and s["disturbance_scale"] > 1.5 * deg)
+    env = gym.make("smc_gym/QTRAttitude-v0", **st)
+    env.reset(seed=0)
+    assert env.unwrapped._ep.disturbance_scale == pytest.approx(2.0 * deg)
+    assert env.unwrapped._ep.inertia_scale[0] == st["inertia_scale"]
+
+
+def _base_rows(plant):
+    """The base's rows: from the residual's eval.json (the rl one does not repeat them)."""
+    for kind in ("residual", "rl"):
+        folder = learned.shipped_folders(plant).get(kind)
+        if folder is not None and _rec(folder).get("base"):
+            rec = _rec(folder)
+            return rec["base"], [r for r in rec["rows"] if r["policy"] == rec["base"]]
+    return None, []
+
+
+def acceptance_failures(plant):
+    """(setting, primary ratio, CI ratio) of every grid setting where the shipped residual does
+    not beat its base by >= 10 % on the primary metric with a CI at most 20 % higher."""
+    folder = learned.shipped_folders(plant).get("residual")
+    if folder is None:
+        pytest.skip(f"no {plant} residual shipped")
+    rec = _rec(folder)
+    base, brows = _base_rows(plant)
+    assert base == rec["base"] and brows
+    key = lambda r: (json.dumps(r["setting"], sort_keys=True), r["seed"])  # noqa: E731
+    by_base = {key(r): r for r in brows}
+    res_rows = [r for r in rec["rows"] if r["policy"] == rec["policy"]]
+    assert len(res_rows) == len(runner.ACCEPTANCE_SETTINGS[plant]) * len(rec["seeds"])
+    assert [r["setting"] for r in res_rows[:: len(rec["seeds"])]] == runner.ACCEPTANCE_SETTINGS[plant]
+    fails = []
+    for r in res_rows:
+        b = by_base[key(r)]
+        pr, cr = r["primary"] / b["primary"], r["ci"] / b["ci"]
+        if not (pr <= 0.9 and cr <= 1.2):
+            st = r["setting"]
+            rest = [st[k] for k in sorted(st) if k not in ("scenario", "disturbance_scale")]
+            fails.append((st["scenario"], round(st["disturbance_scale"], 6), *rest, round(pr, 3), round(cr, 3)))
+    return fails
 
 
 @pytest.mark.xfail(
@@ -112,15 +210,8 @@ def _pairs(rows, policy, base):
     "disturbance is not learned within the <= 30 min budget (6 configurations tried, see the report)",
     strict=True,
 )
-def test_cartpole_residual_acceptance(fresh_rows):
+def test_cartpole_residual_acceptance():
     """Issue #6: >= 10 % lower IAE than the base on every paper scenario x setting, chattering
-    index at most 20 % higher."""
-    if ("cartpole", "residual") not in fresh_rows:
-        pytest.skip("no cartpole residual shipped")
-    rec, rows = fresh_rows["cartpole", "residual"]
-    fails = []
-    for st, res, base in _pairs(rows, rec["policy"], rec["base"]):
-        if not (res["iae"] <= 0.9 * base["iae"] and res["ci"] <= 1.2 * base["ci"]):
-            fails.append((st["scenario"], st["disturbance_scale"], st["uncertainty_scale"],
-                          round(res["iae"] / base["iae"], 3), round(res["ci"] / base["ci"], 3)))
+    index at most 20 % higher (on the recorded evaluation, which the tests above reproduce)."""
+    fails = acceptance_failures("cartpole")
     assert not fails, f"(scenario, ds, us, IAE ratio, CI ratio) failing: {fails}"

@@ -224,3 +224,57 @@ def test_best_model_exported_with_the_statistics_saved_with_it(tmp_path):
     (out / runner.BEST_VECNORMALIZE).unlink()
     with pytest.raises(ConfigError, match="vecnormalize_best.pkl"):
         runner.export_policy(out, tmp_path / "c", model_file="best_model.zip")
+
+
+def test_train_variants_cross_the_scenarios():
+    """train_variants x train_scenarios members, one drawn per episode; a variant's kwargs
+    reach the env (here the QTR's true inertia factor)."""
+    qid = "smc_gym/QTRAttitudeResidual-v0"
+    cfg = resolve_config(qid, "ppo", overrides=["train_scenarios=[qtr_train, qtr_step]",
+                                                 "train_variants=[{inertia_scale: 0.82}, {inertia_scale: 1.18}]"])
+    run, _ = split_config(cfg)
+    members = runner.train_mixture(run)
+    assert [(s, r["env_kwargs"].get("inertia_scale")) for s, r in members] == [
+        ("qtr_train", 0.82), ("qtr_train", 1.18), ("qtr_step", 0.82), ("qtr_step", 1.18)]
+    env = runner.train_env_fn(runner.resolve_env(qid, None), run, rank=0, seed=0, in_subprocess=False)()
+    seen = set()
+    for i in range(30):
+        _, info = env.reset(seed=0 if i == 0 else None)
+        seen.add(round(float(env.unwrapped._ep.inertia_scale[0]), 2))
+    assert seen == {0.82, 1.18}
+    with pytest.raises(ConfigError, match="train_variants"):
+        runner.train_mixture({"train_variants": {"inertia_scale": 1.0}})
+
+
+def test_usv_parallel_action_penalty():
+    """The parameter-shared USV residual's training reward: - coef * dt * mean(a^2) per follower,
+    the dynamics untouched."""
+    pytest.importorskip("supersuit")
+    from smc_gym.envs import usv_formation_v0
+    from train import multiagent
+
+    plain = multiagent.ResidualParallelEnv(usv_formation_v0.parallel_env(scenario="usv_paper_ex1"))
+    pen = multiagent.ResidualParallelEnv(usv_formation_v0.parallel_env(scenario="usv_paper_ex1"), action_coef=0.5)
+    plain.reset(seed=3)
+    pen.reset(seed=3)
+    for a in (0.5, -1.0, 3.0):
+        act = {ag: np.full(3, a, np.float32) for ag in plain.agents}
+        _, r0, _, _, i0 = plain.step(act)
+        _, r1, _, _, i1 = pen.step(act)
+        for ag in r0:
+            np.testing.assert_array_equal(i0[ag]["state"], i1[ag]["state"])
+            assert r0[ag] - r1[ag] == pytest.approx(0.5 * plain.par.dt * min(abs(a), 1.0) ** 2, rel=1e-9)
+
+
+def test_wall_time_limit_ends_the_run_as_done(tmp_path):
+    out = tmp_path / "run"
+    args = {"env": RID, "algo": "ppo", "timesteps": 10**7, "seed": 0, "n_envs": 1, "out": str(out),
+            "set": ["n_steps=64", "batch_size=64", "n_epochs=1", "eval_episodes=1", "max_wall_time_s=1.0",
+                    "eval_env_kwargs={duration: 0.5}"],
+            "eval_freq": 0, "checkpoint_freq": 0, "progress": False}
+    _, code = runner.train(args, argv=["test"])
+    meta = json.loads((out / "run.json").read_text())
+    assert code == 0 and meta["status"] == "done" and (out / "model.zip").exists()
+    assert 0 < meta["timesteps"] < 10**6
+    assert meta["stopped_at_wall_limit"]["timesteps"] == meta["timesteps"]
+    assert 1.0 < meta["segments"][0]["wall_time_s"] < 60

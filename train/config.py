@@ -11,7 +11,9 @@ constructor keywords:
   penalty per unit of normalised ``|u_k - u_(k-1)|``), ``abs_error_coef``/``abs_error_scale``
   (training-reward penalty ``coef dt sum|e|/scale``, aligned with IAE), ``obs_indices``
   (agent-observation entries kept), ``rescale_action`` (pure RL: the agent acts in [-1, 1],
-  rescaled to the physical Box), ``termination_penalty``, ``action_coef`` (``coef dt mean(a^2)``), ``train_seed_range``, ``noise_type``/``noise_std`` (TD3);
+  rescaled to the physical Box), ``termination_penalty``, ``action_coef`` (``coef dt mean(a^2)``), ``train_variants`` (env-kwarg overrides crossed with
+  ``train_scenarios``), ``max_wall_time_s`` (training ends, as done, past this
+  wall time), ``train_seed_range``, ``noise_type``/``noise_std`` (TD3);
 * everything else goes to the SB3 algorithm (``learning_rate``, ``n_steps``, ``gamma``, ...);
   ``policy_kwargs`` is a plain mapping (``net_arch``, ``activation_fn`` as a name such as
   ``"tanh"``, ``log_std_init``), never a string to evaluate (the zoo evaluates strings; we
@@ -57,6 +59,8 @@ RUN_KEYS = frozenset(
         "termination_penalty",
         "eval_env_kwargs",
         "action_coef",
+        "train_variants",
+        "max_wall_time_s",
     }
 )
 
@@ -80,8 +84,10 @@ RUN_DEFAULTS: dict[str, Any] = {
     "abs_error_coef": 0.0,  # training reward - coef * dt * sum|e| / abs_error_scale
     "abs_error_scale": 1.0,
     "termination_penalty": 0.0,  # training reward - this on termination (fallen/diverged)
-    "eval_env_kwargs": {},
-    "action_coef": 0.0,  # training reward - coef * dt * mean(a^2) (agent action in [-1, 1])  # env_kwargs overrides for the periodic evaluation (e.g. full-length episodes)
+    "eval_env_kwargs": {},  # env_kwargs overrides for the periodic evaluation (e.g. full-length episodes)
+    "train_variants": None,  # env-kwarg overrides crossed with train_scenarios (one member per episode)
+    "max_wall_time_s": None,  # stop training (status done) once the run's wall time exceeds this (s)
+    "action_coef": 0.0,  # training reward - coef * dt * mean(a^2) (agent action in [-1, 1])
 }
 
 

@@ -46,6 +46,7 @@ class ResidualParallelEnv(ParallelEnv):
         seed_range: tuple[int, int] | None = None,
         seed: int | None = None,
         chatter_coef: float = 0.0,
+        action_coef: float = 0.0,
     ) -> None:
         import agents
 
@@ -68,6 +69,7 @@ class ResidualParallelEnv(ParallelEnv):
         self.seed_range = seed_range
         self._seed_rng = np.random.default_rng(seed)
         self.chatter_coef = float(chatter_coef)
+        self.action_coef = float(action_coef)  # reward - coef * dt_agent * mean(a^2) per follower
         self._u_base: dict[str, np.ndarray] = {}
         self._u_prev: dict[str, np.ndarray] = {}
         self.render_mode = None
@@ -118,6 +120,11 @@ class ResidualParallelEnv(ParallelEnv):
                 infos[a]["base_action"] = self._u_base[a].copy()
             if not self.par.agents:
                 break
+        if self.action_coef > 0:
+            dt_a = float(self.par.dt) * self.agent_period
+            for a in total:
+                act = np.clip(np.asarray(actions[a], np.float64), -1.0, 1.0)
+                total[a] -= self.action_coef * dt_a * float(np.mean(act * act))
         if self.chatter_coef > 0:
             for a in total:
                 c = np.asarray(infos[a]["control"], np.float64)
@@ -150,6 +157,7 @@ def make_residual_parallel(spec: dict[str, Any], run: dict[str, Any], scenario: 
         par, base=spec["base"], scale=spec.get("scale") or USV_SCALE, agent_period=int(spec.get("agent_period", 1)),
         seed_range=tuple(run.get("train_seed_range") or (0, 900)) if training else None, seed=seed,
         chatter_coef=float(run.get("chatter_coef") or 0.0) if training else 0.0,
+        action_coef=float(run.get("action_coef") or 0.0) if training else 0.0,
     )
 
 

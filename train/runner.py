@@ -305,6 +305,22 @@ def _ignore_signals() -> None:
     signal.signal(signal.SIGTERM, signal.SIG_IGN)
 
 
+def train_mixture(run: dict[str, Any]) -> list[tuple[str | None, dict[str, Any]]]:
+    """(scenario, run config) of every member of the training mixture: each of
+    ``train_scenarios`` crossed with each of ``train_variants`` (env-kwarg overrides merged over
+    ``env_kwargs``, e.g. ``{inertia_scale: 0.82}``), so training covers settings a scenario's own
+    randomisation does not reach. One member is drawn per episode (from its seed)."""
+    scen = run.get("train_scenarios") or [None]
+    variants = run.get("train_variants") or [None]
+    if not isinstance(variants, list) or not all(v is None or isinstance(v, dict) for v in variants):
+        raise ConfigError(f"train_variants must be a list of env-kwarg mappings, got {variants!r}")
+    out = []
+    for s in scen:
+        for v in variants:
+            out.append((s, run if not v else dict(run, env_kwargs={**(run.get("env_kwargs") or {}), **v})))
+    return out
+
+
 def train_env_fn(spec: dict[str, Any], run: dict[str, Any], rank: int, seed: int, in_subprocess: bool) -> Callable[[], gym.Env]:
     def _make() -> gym.Env:
         if in_subprocess:
@@ -316,8 +332,7 @@ def train_env_fn(spec: dict[str, Any], run: dict[str, Any], rank: int, seed: int
 
         import smc_gym  # noqa: F401 - registers the ids in a fresh worker
 
-        scen = run.get("train_scenarios") or [None]
-        envs = [make_single_env(spec, s, run, training=True) for s in scen]
+        envs = [make_single_env(spec, s, r, training=True) for s, r in train_mixture(run)]
         env = envs[0] if len(envs) == 1 else ScenarioMixture(envs)
         lo, hi = run.get("train_seed_range") or (0, 900)
         env = SeedRange(env, int(lo), int(hi), seed=np.random.SeedSequence([seed, rank]).generate_state(1)[0])
@@ -418,6 +433,25 @@ def save_vecnormalize(model: Any, path: Path) -> bool:
         return False
     ck.atomic_write(path, lambda f: pickle.dump(vn, f))
     return True
+
+
+def make_wall_limit_callback(limit_s: float | None, elapsed: Callable[[], float]):
+    """SB3 callback ending training (as done, not interrupted) once the run's wall time, over
+    all its segments, exceeds ``limit_s`` (run key ``max_wall_time_s``; None: no limit)."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class _WallLimit(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self.hit = False
+
+        def _on_step(self) -> bool:
+            if limit_s is not None and elapsed() > float(limit_s):
+                self.hit = True
+                return False
+            return True
+
+    return _WallLimit()
 
 
 def make_eval_callback(run_dir: Path, evaluator: Evaluator, every: int, stopper: ck.GracefulExit):
@@ -677,15 +711,20 @@ def _run_segment(run_dir: Path, meta: dict[str, Any], cfg: dict[str, Any], args:
 
         from stable_baselines3.common.callbacks import CallbackList
 
+        wall_cb = make_wall_limit_callback(run.get("max_wall_time_s"), lambda: extra()["wall_time_s"])
         cbs = CallbackList([
             ck.make_callbacks(run_dir, int(args.get("checkpoint_freq") or 0), stopper, extra),
             make_eval_callback(run_dir, evaluator, int(args.get("eval_freq") or 0), stopper),
+            wall_cb,
         ])
         remaining = target - int(model.num_timesteps)
         start_steps = int(model.num_timesteps)
         if remaining > 0 and not stopper.requested:
             model.learn(remaining, callback=cbs, reset_num_timesteps=not resume,
                         progress_bar=bool(args.get("progress", True)), tb_log_name="run")
+        if wall_cb.hit:
+            meta["stopped_at_wall_limit"] = {"max_wall_time_s": float(run["max_wall_time_s"]),
+                                             "timesteps": int(model.num_timesteps)}
         seg = {"start_timesteps": start_steps, "end_timesteps": int(model.num_timesteps),
                "wall_time_s": time.time() - t0, "started": _dt.datetime.fromtimestamp(t0, _dt.timezone.utc).isoformat(timespec="seconds")}
         if stopper.requested:
@@ -786,38 +825,97 @@ def export_policy(run_dir: str | Path, dest: str | Path, model_file: str = "mode
 
 
 # ------------------------------------------------------------------ acceptance evaluation
-# Settings on which a shipped policy is compared with its base (issue #6 acceptance):
-# each paper scenario at every corner/midpoint of the trained range.
-ACCEPTANCE_SETTINGS: dict[str, list[dict[str, Any]]] = {
-    "cartpole": [
-        {"scenario": sc, "disturbance_scale": ds, "uncertainty_scale": us}
-        for sc in ("cartpole_paper_case1", "cartpole_paper_case2")
-        for ds in (0.0, 1.0, 2.0)
-        for us in (0.0, 1.0, 1.5)
-    ],
-}
 PLAIN_IDS = {"cartpole": "smc_gym/CartPole-v0", "qtr": "smc_gym/QTRAttitude-v0",
              "hover": "smc_gym/QuanserHover3DOF-v0", "usv": "smc_gym/USVFormation-v0"}
+PAPER_SCENARIOS = {
+    "cartpole": ("cartpole_paper_case1", "cartpole_paper_case2"),
+    "qtr": ("qtr_step", "qtr_step_paper_scale"),
+    "hover": ("hover_stab_mstw_ic", "hover_stab_stw_ic", "hover_track", "hover_motor_off", "hover_mass_manual"),
+    "usv": ("usv_paper_ex1", "usv_paper_ex1_pos", "usv_paper_ex1_alt4"),
+}
+# Evaluation seeds of the recorded shipped-policy metrics (eval.json): the leaderboard's paper
+# seed 200000 (eval.protocol.PAPER_SEED_BASE), disjoint from the training episode seeds
+# (train_seed_range, [0, 900)) and from the periodic-evaluation seeds ([900, 1000)).
+SHIPPED_EVAL_SEEDS = (200_000,)
 
 
-def policy_episode(env_id: str, policy_name: str, setting: dict[str, Any], seed: int) -> dict[str, float]:
-    """IAE / chattering index / return of one deterministic episode of a registered policy."""
-    import agents
+def scenario_setting(plant: str, scenario: str, key: str) -> float:
+    """The value a scenario gives the env kwarg ``key`` (its own settings, else the env's schema
+    default), e.g. 1.0 for ``qtr_step``'s disturbance_scale and pi/180 for ``qtr_step_paper_scale``."""
+    from smc_gym.scenarios import get_scenario
 
-    env = gym.make(env_id, **setting)
-    pol = agents.make_policy(policy_name, env)
+    v = get_scenario(scenario, plant).settings.get(key)
+    if v is None:
+        cls = gym.spec(PLAIN_IDS[plant]).entry_point
+        mod, name = cls.split(":")
+        import importlib
 
-    def predict(obs):
-        return pol.act(obs)
+        env_cls = getattr(importlib.import_module(mod), name)
+        schema = getattr(env_cls, "schema", None)
+        if schema is None:  # the USV single-agent view: its parallel env's schema
+            from smc_gym.envs.usv_formation import USVFormationParallelEnv
 
-    pol.reset()
-    out = episode_metrics(env, predict, seed)
-    env.close()
+            schema = USVFormationParallelEnv.schema
+        v = schema[key].default
+    return float(v)
+
+
+def _grid(plant: str, extra: tuple[str, tuple[float, ...]] | None) -> list[dict[str, Any]]:
+    # disturbance_scale passed to the env REPLACES the scenario's own value, so the grid's
+    # factor ds multiplies the scenario's disturbance_scale (read from the scenario data):
+    # qtr_step_paper_scale (Delta M scaled by pi/180) is run at ds * pi/180, not at ds
+    out = []
+    for sc in PAPER_SCENARIOS[plant]:
+        own = scenario_setting(plant, sc, "disturbance_scale")
+        for ds in (0.0, 1.0, 2.0):
+            for x in (extra[1] if extra else (None,)):
+                st = {"scenario": sc, "disturbance_scale": ds * own}
+                if extra:
+                    st[extra[0]] = x
+                out.append(st)
     return out
 
 
-def grid_eval(plant: str, policy_names: list[str], seeds: list[int] = (0,), settings: list[dict] | None = None) -> list[dict[str, Any]]:
-    """Rows {setting, policy, seed, iae, ci, return, ...} over the acceptance settings."""
+# Settings on which a shipped policy is compared with its base (issue #6 acceptance): each
+# paper scenario at the corners and midpoint of the trained range of every randomised factor.
+ACCEPTANCE_SETTINGS: dict[str, list[dict[str, Any]]] = {
+    "cartpole": _grid("cartpole", ("uncertainty_scale", (0.0, 1.0, 1.5))),
+    "qtr": _grid("qtr", ("inertia_scale", (0.82, 1.0, 1.18))),
+    "hover": _grid("hover", ("inertia_scale", (0.85, 1.0, 1.15))),
+    "usv": _grid("usv", None),
+}
+
+
+def policy_episode(env_id: str, policy_name: str, setting: dict[str, Any], seed: int) -> dict[str, Any]:
+    """Metrics of one deterministic episode of a registered policy, computed exactly as the
+    leaderboard does (:func:`eval.episodes.episode_metrics` under the env's protocol):
+    ``primary`` (the protocol's primary metric: cart-pole IAE, QTR ISE, hover MQE, USV IAE_z),
+    ``ci`` (its chattering index), ``iae``, ``ise``, ``mqe``, ``return``, ``success``."""
+    import agents
+    from eval.episodes import episode_metrics as lb_metrics
+    from eval.protocol import get_protocol
+    from smc_gym.rollout import rollout
+    from smc_gym.scenarios import get_scenario
+
+    proto = get_protocol(env_id)
+    env = gym.make(env_id, disable_env_checker=True, **setting)
+    try:
+        pol = agents.make_policy(policy_name, env)
+        keys = tuple(proto.info_keys) + (("formation_error",) if proto.error_source == "formation_error" else ())
+        traj = rollout(env, pol, seed=int(seed), info_keys=keys)
+        m = lb_metrics(traj, proto, env, get_scenario(setting["scenario"], proto.plant))
+    finally:
+        env.close()
+    out = {"primary_metric": proto.primary, "primary": float(m[proto.primary]), "ci": float(m["ci"])}
+    out.update({k: float(m[k]) for k in ("iae", "ise", "mqe", "success")})
+    out["return"] = float(np.sum(traj.rewards))
+    out["steps"] = int(traj.n_steps)
+    return out
+
+
+def grid_eval(plant: str, policy_names: list[str], seeds: list[int] = SHIPPED_EVAL_SEEDS,
+              settings: list[dict] | None = None) -> list[dict[str, Any]]:
+    """Rows {setting, policy, seed, primary, ci, ...} over the acceptance settings."""
     rows = []
     for st in settings or ACCEPTANCE_SETTINGS[plant]:
         for name in policy_names:
@@ -827,21 +925,36 @@ def grid_eval(plant: str, policy_names: list[str], seeds: list[int] = (0,), sett
     return rows
 
 
-def record_shipped_eval(plant: str, kind: str, base: str | None = None, folder: str | Path | None = None) -> dict[str, Any]:
-    """Run the shipped ``<plant>/<kind>`` (and its base) over the acceptance settings and write
-    ``eval.json`` next to the weights: the numbers tests/test_shipped_policies.py reproduces."""
+def record_shipped_eval(plant: str, kind: str, base: str | None = None, folder: str | Path | None = None,
+                        seeds: tuple[int, ...] = SHIPPED_EVAL_SEEDS) -> dict[str, Any]:
+    """Run the shipped ``<plant>/<kind>`` (and its base) over the acceptance settings on the
+    evaluation seeds and write ``eval.json`` next to the weights: the numbers
+    tests/test_shipped_policies.py reproduces and judges the acceptance on."""
     from agents.learned import TRAINED_DIR
 
     folder = Path(folder) if folder else TRAINED_DIR / f"{plant}_{kind}"
+    meta = json.loads((folder / "run.json").read_text())
+    lo, hi = meta["seeds"]["train_seed_range"] or (0, 900)
+    used = set(range(int(lo), int(hi))) | {int(s) for _, s in meta["seeds"].get("eval_plan") or []}
+    if used & set(seeds):
+        raise ConfigError(f"evaluation seeds {sorted(used & set(seeds))} were used in training")
     names = [f"{plant}/{kind}"] + ([base] if base else [])
-    rows = grid_eval(plant, names, seeds=[0])
+    t0 = time.time()
+    rows = grid_eval(plant, names, seeds=list(seeds))
+    from eval.protocol import get_protocol
+
+    proto = get_protocol(PLAIN_IDS[plant])
     rec = {
-        "protocol": "one deterministic episode per setting (the paper scenarios have a fixed initial state and "
-                    "no noise, so the seed does not change them); IAE = dt sum |theta - theta_d| over the "
-                    "episode, CI = sum |u_k - u_(k-1)| / T",
+        "protocol": f"one deterministic episode per (setting, seed) on the evaluation seeds {list(seeds)} (disjoint "
+                    f"from the training seeds [{lo}, {hi}) and the periodic-evaluation seeds); metrics as the "
+                    f"leaderboard computes them (eval.episodes.episode_metrics): primary = {proto.primary}: "
+                    f"{proto.primary_definition}; ci = chattering index ({proto.ci_mode} over channels, {proto.ci_unit})",
         "policy": f"{plant}/{kind}",
         "base": base,
-        "tolerance": {"rtol": 1e-4, "atol": 1e-9},
+        "seeds": list(seeds),
+        "primary_metric": proto.primary,
+        "tolerance": {"rtol": 1e-6, "atol": 1e-12},
+        "wall_time_s": time.time() - t0,
         "rows": rows,
         "versions": versions(),
     }

@@ -78,33 +78,115 @@ smc_gym/CartPole-v0:
     log_std_init: -1.0
 
 # 1 kHz attitude plants: agent_period 10 -> 100 agent steps per simulated second.
+# QTR residual on LFNTSM+ESO. Earlier attempts (scripts/train_shipped.sh) saw the return worsen
+# with training and noise added where the base is near-perfect, so: normalised observations,
+# a small initial std (log_std_init -2.5: 0.08 x 2 N m of exploration), SB3's orthogonal
+# init (action head gain 0.01: the initial mean is ~0, i.e. the base alone), a low learning
+# rate, an action penalty pulling the residual to zero where it does not pay; training over
+# the acceptance range: the paper step scenarios and the random steps of qtr_train crossed
+# with inertia factors 0.82 / U[0.88, 1.12] / 1.18 (disturbance_scale ~ U[0, 2] per episode).
 smc_gym/QTRAttitudeResidual-v0:
-  n_timesteps: !!float 2e5
+  max_wall_time_s: 1320  # <= 22 min of training on this machine (issue: <= 30 min)
+  n_timesteps: !!float 7e5
   n_envs: 8
-  train_scenarios: [qtr_train]
-  chatter_coef: 0.02
-  n_steps: 256
+  normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0}
+  train_scenarios: [qtr_train, qtr_step]
+  train_variants: [{inertia_scale: 0.82, disturbance_scale: random}, {inertia_scale: random, disturbance_scale: random},
+                   {inertia_scale: 1.18, disturbance_scale: random}]
+  eval_scenarios: [qtr_step, qtr_train]
+  eval_episodes: 8
+  chatter_coef: 0.0
+  action_coef: 0.1
+  n_steps: 512
   batch_size: 256
   n_epochs: 10
   gamma: 0.99
-  learning_rate: !!float 3e-4
+  gae_lambda: 0.95
+  learning_rate: !!float 1e-4
+  clip_range: 0.2
+  ent_coef: 0.0
   policy_kwargs:
     net_arch: [64, 64]
-    log_std_init: -1.0
+    log_std_init: -2.5
 
+# Hover residual on MSTW: the base is near-perfect on the smooth paper tracks (MQE ~ 0.002
+# deg^2), where an earlier residual added ~0.3 deg^2 of noise; same measures as the QTR, with
+# a stronger action penalty, and the paper scenarios themselves in the training mixture
+# (inertia_scale ~ U[0.85, 1.15], disturbance_scale ~ U[0, 2] per episode).
 smc_gym/QuanserHover3DOFResidual-v0:
-  n_timesteps: !!float 2e5
+  max_wall_time_s: 1320  # <= 22 min of training on this machine (issue: <= 30 min)
+  n_timesteps: !!float 5.5e5
   n_envs: 8
-  train_scenarios: [hover_train]
-  chatter_coef: 0.02
-  n_steps: 256
+  normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0}
+  train_scenarios: [hover_train, hover_track, hover_motor_off, hover_mass_manual, hover_stab_mstw_ic]
+  train_variants: [{inertia_scale: random, disturbance_scale: random}]
+  eval_scenarios: [hover_track, hover_motor_off, hover_mass_manual, hover_stab_mstw_ic, hover_stab_stw_ic]
+  eval_env_kwargs: {inertia_scale: random, disturbance_scale: random}
+  eval_episodes: 5
+  chatter_coef: 0.0
+  action_coef: 1.0
+  n_steps: 512
   batch_size: 256
   n_epochs: 10
   gamma: 0.99
-  learning_rate: !!float 3e-4
+  gae_lambda: 0.95
+  learning_rate: !!float 1e-4
+  clip_range: 0.2
+  ent_coef: 0.0
   policy_kwargs:
     net_arch: [64, 64]
-    log_std_init: -1.0
+    log_std_init: -3.0
+
+# Pure RL on the 1 kHz attitude plants (the agent acts every 1 ms step, a in [-1, 1] rescaled
+# to the torque box): 5 s training episodes (the step transient), full-length evaluation.
+smc_gym/QTRAttitude-v0:
+  max_wall_time_s: 1320  # <= 22 min of training on this machine (issue: <= 30 min)
+  n_timesteps: !!float 1.4e6
+  n_envs: 8
+  normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0}
+  env_kwargs: {duration: 5.0}
+  eval_env_kwargs: {duration: 20.0}
+  train_scenarios: [qtr_train, qtr_step]
+  train_variants: [{inertia_scale: 0.82, disturbance_scale: random}, {inertia_scale: random, disturbance_scale: random},
+                   {inertia_scale: 1.18, disturbance_scale: random}]
+  eval_scenarios: [qtr_step, qtr_train]
+  eval_episodes: 4
+  chatter_coef: 0.01
+  n_steps: 1024
+  batch_size: 512
+  n_epochs: 5
+  gamma: 0.995
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    log_std_init: -2.0
+
+smc_gym/QuanserHover3DOF-v0:
+  max_wall_time_s: 1320  # <= 22 min of training on this machine (issue: <= 30 min)
+  n_timesteps: !!float 1.3e6
+  n_envs: 8
+  normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0}
+  env_kwargs: {duration: 10.0}
+  train_scenarios: [hover_train, hover_track, hover_stab_mstw_ic]
+  train_variants: [{inertia_scale: random, disturbance_scale: random}]
+  eval_scenarios: [hover_track, hover_stab_mstw_ic]
+  eval_env_kwargs: {duration: 20.0, inertia_scale: random, disturbance_scale: random}
+  eval_episodes: 4
+  chatter_coef: 0.01
+  n_steps: 1024
+  batch_size: 512
+  n_epochs: 5
+  gamma: 0.995
+  gae_lambda: 0.95
+  learning_rate: !!float 3e-4
+  clip_range: 0.2
+  ent_coef: 0.0
+  policy_kwargs:
+    net_arch: [64, 64]
+    log_std_init: -2.0
 
 smc_gym/USVFormationResidual-v0:
   n_timesteps: !!float 2e5
@@ -119,15 +201,27 @@ smc_gym/USVFormationResidual-v0:
     log_std_init: -1.0
 
 # Parameter-shared residual over every USV follower (PettingZoo env -> SuperSuit vec env;
-# n_envs copies of the formation, each contributing one entry per follower).
+# n_envs copies of the formation, each contributing one entry per follower). Randomised
+# training scenario usv_train (perturbed initial states, disturbance_scale ~ U[0, 2]);
+# normalised observations (positions in m, speeds, the base's torques), small initial std,
+# action penalty towards the base alone, periodic evaluation on the paper scenario and usv_train.
 usv_formation_v0:
-  n_timesteps: !!float 2e5
-  n_envs: 2
+  max_wall_time_s: 1320  # <= 22 min of training on this machine (issue: <= 30 min)
+  n_timesteps: !!float 1e6
+  n_envs: 4
+  normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0}
   train_scenarios: [usv_train]
-  n_steps: 256
+  eval_scenarios: [usv_paper_ex1, usv_train, usv_paper_ex1_pos, usv_paper_ex1_alt4]
+  eval_episodes: 8
+  action_coef: 0.1
+  n_steps: 512
   batch_size: 256
-  gamma: 0.99
-  learning_rate: !!float 3e-4
+  n_epochs: 10
+  gamma: 0.995
+  gae_lambda: 0.95
+  learning_rate: !!float 1e-4
+  clip_range: 0.2
+  ent_coef: 0.0
   policy_kwargs:
     net_arch: [64, 64]
-    log_std_init: -1.0
+    log_std_init: -2.0
