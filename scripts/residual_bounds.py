@@ -108,8 +108,8 @@ def main(argv=None) -> int:
         print("| --- | ---: | ---: | ---: | ---: | --- |")
         worst, n_pass = 0.0, 0
         for st in settings:
-            b = score(env_id, st, lambda env: agents.make_policy(base, env))
-            r = score(env_id, st, lambda env: ScriptedResidual(env, base, scale, period, idx, kp, kd))
+            b = score(env_id, st, lambda env, base=base: agents.make_policy(base, env))
+            r = score(env_id, st, lambda env, a=(base, scale, period, idx, kp, kd): ScriptedResidual(env, *a))
             ratio = r["primary"] / b["primary"] if b["primary"] else math.nan
             ci = r["ci"] / b["ci"] if b["ci"] else math.nan
             ok = ratio <= 0.9 and ci <= 1.2
