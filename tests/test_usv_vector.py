@@ -132,6 +132,7 @@ def test_divergence_ends_only_that_env_and_matches_single_envs():
     assert inf["agents"]["usv_1"]["diverged"][j] and inf["agents"]["usv_1"]["termination"][j] == "state_bounds"
     np.testing.assert_array_equal(V["obs"][k][j], V["obs"][k - 1][j])  # the last finite observation
     assert V["rew"][k - 1][j] == 0.0 and not V["term"][k][j]  # reward 0; autoreset on the next call
+    assert any(len(set(inf["t"].tolist())) > 1 for inf in V["info"])  # clocks differed: per-env time path
     assert all(np.isfinite(o).all() for o in V["obs"]) and all(np.isfinite(r).all() for r in V["rew"])
 
 
@@ -164,6 +165,19 @@ def test_batched_baseline_equals_single_baselines(policy):
         # the recorded observations are untouched by the policy's reset(indices)
         np.testing.assert_allclose(rec["obs"][:, j], np.array(obss), **TOL)
         np.testing.assert_allclose(rec["rewards"][:, j], np.array(rews), **TOL)
+
+
+def test_shared_time_and_per_env_time_paths_agree():
+    """One float time while the envs are in step, (N,) times otherwise: the same numbers."""
+    kw = dict(scenario="usv_train", duration=0.1)
+    actions = _actions(HI, 25, 3, 0.5, 1)
+    a, b = _vec(3, **kw), _vec(3, **kw)
+    b.unwrapped.share_time = False
+    A, B = _run_vector(a, actions, 5), _run_vector(b, actions, 5)
+    for k in ("obs", "rew"):
+        np.testing.assert_allclose(np.array(A[k]), np.array(B[k]), **TOL)
+    np.testing.assert_allclose(np.array([i["acceleration"] for i in A["info"]]),
+                               np.array([i["acceleration"] for i in B["info"]]), **TOL)
 
 
 def test_batched_policy_reset_selected_indices_leaves_the_others():

@@ -45,7 +45,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from smc_gym.backend import ARRAY
+from smc_gym.backend import ARRAY, SCALAR
 from smc_gym.dynamics import usv as dyn
 from smc_gym.dynamics.integrators import rk4
 from smc_gym.envs.usv_formation import (
@@ -71,6 +71,10 @@ class USVFormationVectorEnv(VectorEnv):
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
+    #: while every env is at the same step (always, unless an env diverged), hand the plant one
+    #: float time (tau_w once per RK4 stage for the whole batch, as the single env computes it);
+    #: False always passes the (N,) time array (same values; for benchmarks and debugging)
+    share_time: bool = True
 
     def __init__(self, num_envs: int = 1, scenario: Any = None, **kwargs: Any) -> None:
         if isinstance(num_envs, bool) or int(num_envs) != num_envs or num_envs < 1:
@@ -120,7 +124,8 @@ class USVFormationVectorEnv(VectorEnv):
         self._bounds = np.array(STATE_BOUNDS)[:, None, None]
         self._dmode = dyn.deltad_mode_code(self.cfg["deltaD_mode"])
         self._ds = np.zeros(N)  # disturbance scale per env; the rhs closure reads it in place
-        self._f = dyn.make_rhs(par._true, self._ds, self._dmode, ARRAY, ARRAY, memo=False)
+        self._f = dyn.make_rhs(par._true, self._ds, self._dmode, ARRAY, ARRAY, memo=False)  # per-env times
+        self._f_shared = dyn.make_rhs(par._true, self._ds, self._dmode, ARRAY, SCALAR, memo=True)  # one float time
         self._rngs: list[np.random.Generator] = []
 
     @property
@@ -191,7 +196,7 @@ class USVFormationVectorEnv(VectorEnv):
         k = np.where(mask, 0, self._k)
         t = np.where(mask, 0.0, self._t)
         with np.errstate(all="ignore"):
-            acc = self._measure(t, x, u)
+            acc = self._measure(k, t, x, u)
         self._commit(mask, x, u, acc, k, t)
         obs = self._observe()
         obs = np.where(mask[:, None], obs, self._last_obs)
@@ -210,7 +215,8 @@ class USVFormationVectorEnv(VectorEnv):
         # U[c, f, e] = a[e, 3 f + c]
         u = np.ascontiguousarray(a.T.reshape(n, 3, N).transpose(1, 0, 2))
         with np.errstate(all="ignore"):
-            x = np.array(rk4(self._f, self._t, list(self._x), list(u), self.dt, self.substeps))
+            f, t0 = self._rhs(self._k, self._t)
+            x = np.array(rk4(f, t0, list(self._x), list(u), self.dt, self.substeps))
             k = self._k + 1
             if resetting.any():
                 idx = np.flatnonzero(resetting)
@@ -220,7 +226,7 @@ class USVFormationVectorEnv(VectorEnv):
             t = k * self.dt
             nonfinite = ~np.isfinite(x).all(axis=(0, 1))
             beyond = (np.abs(x) > self._bounds).any(axis=(0, 1)) & ~nonfinite
-            acc = self._measure(t, x, u)
+            acc = self._measure(k, t, x, u)
             nonfinite |= ~np.isfinite(acc).all(axis=(0, 1)) & ~beyond
         diverged = (nonfinite | beyond) & live
         ok = ~diverged
@@ -260,9 +266,17 @@ class USVFormationVectorEnv(VectorEnv):
         return np.minimum(np.maximum(a, self._low), self._high)
 
     # ------------------------------------------------------------------------ helpers
-    def _measure(self, t, x, u) -> np.ndarray:
+    def _rhs(self, k, t):
+        """(plant rhs, its time argument): one float time while all envs are at step k[0]."""
+        if self.share_time and k[0] == k[-1] and (k == k[0]).all():
+            self._f_shared.cache.clear()  # tau_w memo of this step's stage times (ds may have changed)
+            return self._f_shared, float(t[0])
+        return self._f, t
+
+    def _measure(self, k, t, x, u) -> np.ndarray:
         """a_i = etaddot_i at (t, x) under the applied u, the single env's _measure_acc."""
-        xd = self._f(t, x, u)
+        f, t = self._rhs(k, t)
+        xd = f(t, x, u)
         return np.array(dyn.accel(np.cos(x[2]), np.sin(x[2]), xd[3:6], x[3:6]))
 
     def _commit(self, ok, x, u, acc, k, t) -> None:
