@@ -136,6 +136,52 @@ def test_divergence_ends_only_that_env_and_matches_single_envs():
     assert all(np.isfinite(o).all() for o in V["obs"]) and all(np.isfinite(r).all() for r in V["rew"])
 
 
+def test_non_finite_state_ends_that_env_only_and_nothing_non_finite_leaves():
+    """A NaN injected into env 1's plant derivative at one step: env 1 ends as diverged
+    ("non_finite") with its last finite observation and reward 0, is reset on the next call;
+    envs 0 and 2 go on exactly as in an untouched vector env."""
+    venv, ref = _vec(3).unwrapped, _vec(3).unwrapped
+    orig, poison = venv._rhs, {"on": False}
+
+    def rhs(k, t):
+        f, t0 = orig(k, t)
+
+        def g(tt, x, u):
+            d = list(f(tt, x, u))
+            if poison["on"]:
+                d[3] = d[3] * 1.0
+                d[3][:, 1] = np.nan
+            return d
+
+        return g, t0
+
+    venv._rhs = rhs
+    o, _ = venv.reset(seed=1)
+    o_ref, _ = ref.reset(seed=1)
+    first_obs = o[1].copy()
+    acts = _actions(HI, 8, 3, 0.3, 2)
+    for k, a in enumerate(acts):
+        poison["on"] = k == 3
+        prev = o
+        o, r, te, tr, info = venv.step(a)
+        o_ref, r_ref, *_ = ref.step(a)
+        assert np.isfinite(o).all() and np.isfinite(r).all()
+        assert np.isfinite(info["state"]).all() and np.isfinite(info["acceleration"]).all()
+        np.testing.assert_array_equal(o[[0, 2]], o_ref[[0, 2]])
+        np.testing.assert_array_equal(r[[0, 2]], r_ref[[0, 2]])
+        if k == 3:
+            assert te.tolist() == [False, True, False] and info["diverged"][1]
+            assert info["termination"][1] == "non_finite" and info["_termination"].tolist() == [False, True, False]
+            np.testing.assert_array_equal(o[1], prev[1])
+            assert r[1] == 0.0
+        elif k == 4:  # NEXT_STEP autoreset of env 1: its first observation again
+            assert not te.any() and "termination" not in info
+            np.testing.assert_array_equal(o[1], first_obs)
+            assert info["t"].tolist() == [0.05, 0.0, 0.05]
+        else:
+            assert not te.any()
+
+
 # ------------------------------------------------------- (2) batched = N single baselines
 @pytest.mark.parametrize("policy", ["usv/asofntsmc", "usv/asontsmc", "usv/nftsmc39"])
 def test_batched_baseline_equals_single_baselines(policy):
