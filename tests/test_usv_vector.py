@@ -321,6 +321,11 @@ def test_spaces_metadata_and_infos_match_gymnasium_sync_vector_env():
             np.testing.assert_allclose(x, y, **TOL)
     with pytest.raises(ValueError, match="reset_mask"):
         venv.reset(options={"reset_mask": np.zeros(N, dtype=bool)})
+    # reset() without a seed continues every env's own random stream, as the single envs do
+    ov, iv = venv.reset()
+    os_, is_ = sync.reset()
+    np.testing.assert_allclose(ov, os_, **TOL)
+    _equal(iv, is_)
     venv.close()
     sync.close()
 

@@ -177,7 +177,11 @@ class USVFormationVectorEnv(VectorEnv):
         else:
             mask = np.ones(N, dtype=bool)
             idx = np.arange(N)
-            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+            # as a single env: a seed starts a new stream, None continues the env's own one
+            old = self._rngs
+            self._rngs = [
+                seeding.np_random(s)[0] if s is not None or not old else old[i] for i, s in enumerate(seeds)
+            ]
             self._x = np.zeros((6, n, N))
             self._u = np.zeros((3, n, N))
             self._acc = np.zeros((3, n, N))
