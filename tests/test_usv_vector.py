@@ -183,9 +183,13 @@ def test_non_finite_state_ends_that_env_only_and_nothing_non_finite_leaves():
 
 
 # ------------------------------------------------------- (2) batched = N single baselines
-@pytest.mark.parametrize("policy", ["usv/asofntsmc", "usv/asontsmc", "usv/nftsmc39"])
-def test_batched_baseline_equals_single_baselines(policy):
-    N, steps, kw = 3, 50, dict(scenario="usv_train", duration=0.2)
+@pytest.mark.parametrize(
+    "policy,scenario",
+    [("usv/asofntsmc", "usv_train"), ("usv/asontsmc", "usv_train"), ("usv/nftsmc39", "usv_train"),
+     ("usv/asofntsmc", "usv_triangle3")],
+)
+def test_batched_baseline_equals_single_baselines(policy, scenario):
+    N, steps, kw = 3, 50, dict(scenario=scenario, duration=0.2)
     venv = _vec(N, **kw)
     rec = run_batched(venv, agents.make_policy(policy, venv), steps, seed=7)
     assert rec["truncated"].sum(axis=0).min() >= 2  # the policy's reset(indices) was exercised
