@@ -82,8 +82,12 @@ class ComponentPolicy:
         elif indices is None or not self.state:
             self.state = [np.full(self.num_envs, float(v)) for v in init]
         else:
-            for comp, v in zip(self.state, init):
+            # a law may keep an observation row as a state component (a view of the caller's
+            # obs array): write the reset values into copies, never through such a view
+            state = [np.array(comp, dtype=np.float64) for comp in self.state]
+            for comp, v in zip(state, init):
                 comp[indices] = v
+            self.state = state
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         if self.num_envs is None:

@@ -141,3 +141,31 @@ def test_vector_equals_singles_when_episodes_end_at_different_times(env_id, scen
         np.testing.assert_allclose(V["rew"][:, j], S[j]["rew"], rtol=1e-12, atol=1e-12)
         np.testing.assert_array_equal(V["term"][:, j], S[j]["term"])
         np.testing.assert_array_equal(V["trunc"][:, j], S[j]["trunc"])
+
+
+@pytest.mark.parametrize("env_id,scenario,policy", CASES)
+def test_batched_policy_reset_never_writes_into_the_callers_observation(env_id, scenario, policy):
+    venv = gym.make_vec(env_id, num_envs=3, vectorization_mode="vector_entry_point", scenario=scenario)
+    pol = agents.make_policy(policy, venv)
+    obs, _ = venv.reset(seed=0)
+    for _ in range(3):
+        obs, *_ = venv.step(pol.act(obs))
+    pol.act(obs)
+    keep = obs.copy()
+    pol.reset(np.array([1]))
+    np.testing.assert_array_equal(obs, keep)
+
+
+@pytest.mark.parametrize("env_id,scenario,_", CASES)
+def test_reset_without_seed_continues_each_envs_stream(env_id, scenario, _):
+    """reset() without a seed continues the generators (as single envs and SyncVectorEnv do)."""
+    N = 2
+    venv = gym.make_vec(env_id, num_envs=N, vectorization_mode="vector_entry_point", scenario=scenario)
+    venv.reset(seed=3)
+    obs2, info2 = venv.reset()
+    for j in range(N):
+        env = gym.make(env_id, scenario=scenario)
+        env.reset(seed=3 + j)
+        o, i = env.reset()
+        np.testing.assert_allclose(obs2[j], o, rtol=1e-12, atol=1e-12)
+        np.testing.assert_allclose(info2["state"][j], i["state"], rtol=1e-12, atol=1e-12)

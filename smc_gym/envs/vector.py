@@ -131,7 +131,9 @@ class SMCVectorEnv(VectorEnv):
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
         super().reset(seed=seed)
         N = self.num_envs
-        if seed is None:
+        if seed is None and len(self._rngs) == N:
+            seeds = None  # continue each env's own stream (as a single env and SyncVectorEnv do)
+        elif seed is None:
             seeds = [None] * N
         elif isinstance(seed, (int, np.integer)):
             seeds = [int(seed) + i for i in range(N)]
@@ -139,7 +141,8 @@ class SMCVectorEnv(VectorEnv):
             seeds = list(seed)
             if len(seeds) != N:
                 raise ValueError(f"{self.env_id}: need {N} seeds, got {len(seeds)}")
-        self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        if seeds is not None:
+            self._rngs = [seeding.np_random(s)[0] for s in seeds]
         self._k = np.zeros(N, dtype=np.int64)
         self._t = np.zeros(N)
         self._done = np.zeros(N, dtype=bool)
