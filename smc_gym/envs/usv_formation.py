@@ -335,7 +335,12 @@ class USVFormationParallelEnv(ParallelEnv):
     def step(self, actions: dict):
         if not self.agents:
             raise gym.error.ResetNeeded(f"{self.env_id}: no live agents; call reset() before step()")
-        us = self._check_actions(actions)
+        return self._step(self._check_actions(actions))
+
+    def _step(self, us: list[list[float]]):
+        """One control step under already validated and clipped body-frame actions, one list
+        [tau_u, tau_v, tau_r] per follower in ``possible_agents`` order (the single-agent view
+        validates its stacked action once and calls this directly)."""
         t0 = self._t
         cache = getattr(self._f, "cache", None)
         if cache is not None:
@@ -467,15 +472,19 @@ class USVFormationParallelEnv(ParallelEnv):
         eta_l = self._lead[0]
         out = {}
         for i, agent in enumerate(self.possible_agents):
-            x = self._x[i]
+            x, off = self._x[i], self._offsets[i]
+            # one float64 buffer per agent, handed out as views: state (6), reference (3),
+            # formation_error (3), control (3), disturbance (6), acceleration (3)
+            flat = np.array([*x, eta_l[0] + off[0], eta_l[1] + off[1], eta_l[2] + off[2], *self._z[i], *self._u[i],
+                             *self._disturbance(x), *self._acc[i]], dtype=np.float64)
             out[agent] = {
                 "t": self._t,
-                "state": np.array(x, dtype=np.float64),
-                "reference": np.array([eta_l[c] + self._offsets[i][c] for c in range(3)], dtype=np.float64),
-                "formation_error": np.array(self._z[i], dtype=np.float64),
-                "control": np.array(self._u[i], dtype=np.float64),
-                "disturbance": np.array(self._disturbance(x), dtype=np.float64),
-                "acceleration": np.array(self._acc[i], dtype=np.float64),
+                "state": flat[0:6],
+                "reference": flat[6:9],
+                "formation_error": flat[9:12],
+                "control": flat[12:15],
+                "disturbance": flat[15:21],
+                "acceleration": flat[21:24],
                 "disturbance_scale": self._ep.disturbance_scale,
                 "diverged": False,
             }

@@ -113,8 +113,8 @@ class USVFormationGymEnv(gym.Env):
                 f"{exc} (expected the {self.n_followers} followers' body-frame [tau_u, tau_v, tau_r] stacked in the "
                 f"order {self.agents})"
             ) from None
-        acts = {ag: a[3 * i:3 * i + 3] for i, ag in enumerate(self.agents)}
-        obs, rew, terms, truncs, infos = self.par.step(acts)
+        u = a.tolist()  # validated and clipped above: the parallel env need not check it again
+        obs, rew, terms, truncs, infos = self.par._step([u[3 * i:3 * i + 3] for i in range(self.n_followers)])
         terminated = any(terms.values())
         truncated = any(truncs.values()) and not terminated
         return self._cat(obs), float(sum(rew.values())), terminated, truncated, self._stack(infos)
