@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from smc_gym.backend import SCALAR
 from smc_gym.config import Param
 from smc_gym.disturbances.sensors import quantize
 from smc_gym.dynamics import hover as hv
@@ -339,14 +340,21 @@ class QuanserHoverEnv(SMCEnv):
             V = list(u)
         vl = self.voltage_limit
         if vl is not None:
-            lo, hi = xp.maximum, xp.minimum
-            V = [hi(lo(v, -vl), vl) for v in V]
+            # unrolled over the 4 motors (this hook runs every control step); on floats the
+            # clip is inlined (same values as min(max(v, -vl), vl), a NaN stays NaN)
+            if xp is SCALAR:
+                nl = -vl
+                V = [nl if v < nl else (vl if v > vl else v) for v in V]
+            else:
+                lo, hi = xp.maximum, xp.minimum
+                V = [hi(lo(V[0], -vl), vl), hi(lo(V[1], -vl), vl), hi(lo(V[2], -vl), vl), hi(lo(V[3], -vl), vl)]
         if self._t_off is not None:
             i = self._failed
             V[i] = V[i] * (1.0 - (t >= self._t_off) * 1.0)
         if self._lag is not None:
             k = self._lag
-            V = [va + k * (vc - va) for va, vc in zip(aux[6:10], V)]
+            a6, a7, a8, a9 = aux[6], aux[7], aux[8], aux[9]
+            V = [a6 + k * (V[0] - a6), a7 + k * (V[1] - a7), a8 + k * (V[2] - a8), a9 + k * (V[3] - a9)]
         _, tp, tt, ty = hv.body_torques(V[0], V[1], V[2], V[3], p.l, p.Kf, p.Kt, p.yaw_sign)
         out = PlantInput((tp, tt, ty))
         out.mass_on = 0.0 * t if self._t_mass is None else (t >= self._t_mass) * 1.0
@@ -365,14 +373,18 @@ class QuanserHoverEnv(SMCEnv):
 
     def _update_aux(self, aux, x, u, ep, noise, xp):
         q = self._q
-        th = [x[0], x[1], x[2]] if q is None else [quantize(x[i], q, xp) for i in range(3)]
+        if q is None:
+            t0, t1, t2 = x[0], x[1], x[2]
+        elif xp is SCALAR:  # quantize() inlined for floats: q * round(x / q)
+            t0, t1, t2 = q * round(x[0] / q), q * round(x[1] / q), q * round(x[2] / q)
+        else:
+            t0, t1, t2 = quantize(x[0], q, xp), quantize(x[1], q, xp), quantize(x[2], q, xp)
         a = self._a_rate
         if a is None:
-            rates = [x[3], x[4], x[5]]
-        else:
-            k = (1.0 - a) / self.dt
-            rates = [a * aux[3 + i] + k * (th[i] - aux[i]) for i in range(3)]
-        return th + rates + aux[6:10]
+            return [t0, t1, t2, x[3], x[4], x[5], aux[6], aux[7], aux[8], aux[9]]
+        k = (1.0 - a) / self.dt
+        return [t0, t1, t2, a * aux[3] + k * (t0 - aux[0]), a * aux[4] + k * (t1 - aux[1]),
+                a * aux[5] + k * (t2 - aux[2]), aux[6], aux[7], aux[8], aux[9]]
 
     def _observe(self, t, x, aux, u, ref, ep, xp):
         r, rd, rdd = ref
