@@ -153,7 +153,9 @@ class ResidualPolicy:
             o_f, u_f = obs.reshape(n, -1), (u_base / self._high).reshape(n, -1)
             if self._k % self.period == 0 or self._delta is None:
                 a_obs = np.concatenate([o_f, u_f], axis=-1) if self.base_action_in_obs else o_f
-                self._delta = self.scale * self.actor(a_obs).reshape(-1)
+                # one actor call per follower: bitwise the per-agent policy (a batched float32
+                # matmul rounds differently)
+                self._delta = self.scale * np.concatenate([self.actor(a_obs[i]) for i in range(n)])
             self._k += 1
             return np.minimum(np.maximum(u_base + self._delta, self._low), self._high)
         agent_obs = np.concatenate([obs, u_base / self._high], axis=-1) if self.base_action_in_obs else obs

@@ -27,10 +27,49 @@ from agents.learned import TRAINED_DIR
 export_policy("$RUNS/cartpole_residual", TRAINED_DIR / "cartpole_residual", model_file="best_model.zip")
 export_policy("$RUNS/cartpole_rl", TRAINED_DIR / "cartpole_rl", model_file="best_model.zip")
 record_shipped_eval("cartpole", "residual", base="cartpole/ftsmc_sta")
-record_shipped_eval("cartpole", "rl", base="cartpole/ftsmc_sta")
+record_shipped_eval("cartpole", "rl")  # its base rows: the residual's eval.json
 PY
 
-# Not shipped (1 kHz attitude plants, agent_period 10; runs of 2026-12-13 on this machine, two
+# 4. QTR, hover and USV (2026-12-13, runs in /work/runs_v2 on this 2-core machine, two at a
+#    time under `nice -n 5`, torch 1 thread, DummyVecEnv: 812 agent steps/s against 621 for
+#    SubprocVecEnv on the QTR residual, 4 envs, alone on the machine). Hyperparameters: the
+#    entries of train/hyperparams/ppo.yml (each run's config.yml holds the resolved config).
+#    The two residual runs below started before the entries had max_wall_time_s; they were
+#    stopped with SIGINT (checkpoint) at 23.7 min (QTR, 578 776 steps) and 19.3 min (hover,
+#    372 416 steps, its evaluation return falling since 102 k) and finished without further
+#    training by the resume commands (final model, statistics and evaluation).
+python -m train --env smc_gym/QTRAttitudeResidual-v0 --algo ppo --timesteps 700000 --seed 0 \
+  --out "$RUNS/qtr_residual" --eval-freq 100000 --checkpoint-freq 100000 --no-progress  # SIGINT at 23.7 min
+python -m train --resume "$RUNS/qtr_residual" --timesteps 578776 --no-progress
+python -m train --env smc_gym/QuanserHover3DOFResidual-v0 --algo ppo --timesteps 550000 --seed 0 \
+  --out "$RUNS/hover_residual" --eval-freq 100000 --checkpoint-freq 100000 --no-progress  # SIGINT at 19.3 min
+python -m train --resume "$RUNS/hover_residual" --timesteps 372416 --no-progress
+# the next ones end at max_wall_time_s = 1320 s of training (run.json: stopped_at_wall_limit)
+python -m train --env usv_formation_v0 --algo ppo --timesteps 3000000 --seed 0 \
+  --out "$RUNS/usv_residual" --eval-freq 150000 --checkpoint-freq 150000 --no-progress
+python -m train --env smc_gym/QTRAttitude-v0 --algo ppo --timesteps 5000000 --seed 0 \
+  --out "$RUNS/qtr_rl" --eval-freq 300000 --checkpoint-freq 300000 --no-progress
+python -m train --env smc_gym/QuanserHover3DOF-v0 --algo ppo --timesteps 5000000 --seed 0 \
+  --out "$RUNS/hover_rl" --eval-freq 300000 --checkpoint-freq 300000 --no-progress
+#@QTR2@
+
+# export (model file per run: the checkpoint with the best evaluation return on the fixed
+# seeds 900.., except the QTR residual, whose final model scored better there) and record the
+# held-out evaluation (seed 200000) on the acceptance grid that the tests reproduce
+python - <<PY
+from train.runner import export_policy, record_shipped_eval
+from agents.learned import TRAINED_DIR
+export_policy("$RUNS/qtr_residual", TRAINED_DIR / "qtr_residual", model_file="model.zip")
+for plant, kind in (("qtr", "rl"), ("hover", "residual"), ("hover", "rl"), ("usv", "residual")):
+    export_policy(f"$RUNS/{plant}_{kind}", TRAINED_DIR / f"{plant}_{kind}", model_file="best_model.zip")
+record_shipped_eval("qtr", "residual", base="qtr/lfntsm_eso")
+record_shipped_eval("qtr", "rl")
+record_shipped_eval("hover", "residual", base="hover/mstw")
+record_shipped_eval("hover", "rl")
+record_shipped_eval("usv", "residual", base="usv/asofntsmc")
+PY
+
+# Earlier attempts, not shipped (1 kHz attitude plants, agent_period 10; runs of 2026-12-13 on this machine, two
 # runs sharing the 2 cores at ~550-690 agent steps/s): none beat its base SMC on the paper grid
 # (paper scenarios x disturbance_scale {0,1,2} x inertia_scale {0.82,1,1.18} / {0.85,1,1.15},
 # full durations, paper seed 200000), so agents/trained/ has no qtr_residual / hover_residual.

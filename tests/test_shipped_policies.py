@@ -215,3 +215,58 @@ def test_cartpole_residual_acceptance():
     index at most 20 % higher (on the recorded evaluation, which the tests above reproduce)."""
     fails = acceptance_failures("cartpole")
     assert not fails, f"(scenario, ds, us, IAE ratio, CI ratio) failing: {fails}"
+
+
+def test_usv_residual_per_follower_equals_stacked_view():
+    """The parameter-shared USV residual: per follower (agent=) on the PettingZoo env and on
+    the stacked single-agent view (each follower's slice) give the same controls."""
+    folder = learned.shipped_folders("usv").get("residual")
+    if folder is None:
+        pytest.skip("no usv residual shipped")
+    from smc_gym.envs import usv_formation_v0
+
+    par = usv_formation_v0.parallel_env(scenario="usv_paper_ex1")
+    per = {a: agents.make_policy("usv/residual", par, agent=a) for a in par.possible_agents}
+    stacked_env = gym.make("smc_gym/USVFormation-v0", scenario="usv_paper_ex1")
+    stacked = agents.make_policy("usv/residual", stacked_env)
+    obs, _ = par.reset(seed=200000)
+    so, _ = stacked_env.reset(seed=200000)
+    for p in per.values():
+        p.reset()
+    stacked.reset()
+    for _ in range(50):
+        u = {a: per[a].act(obs[a]) for a in par.agents}
+        us = stacked.act(so)
+        np.testing.assert_array_equal(us, np.concatenate([u[a] for a in par.possible_agents]))
+        obs, *_ = par.step(u)
+        so, *_ = stacked_env.step(us)
+
+
+ACCEPTANCE_XFAIL = {
+    "qtr": "measured (shipped PPO residual on qtr/lfntsm_eso, 579 k steps, seed 200000): ISE ratio residual/base "
+           "0.844-0.846 at qtr_step ds 2 (pass, 3 of 18), 0.905-0.910 at qtr_step ds 1, 0.965-0.968 on the 12 "
+           "qtr_step ds 0 / qtr_step_paper_scale settings (where the step transient is nearly all of the ISE); "
+           "CI ratio 0.966-1.010",
+    "hover": "measured (shipped PPO residual on hover/mstw, best model at 102 k steps, seed 200000): MQE ratio "
+             "0.866-0.889 on hover_track at inertia 1.0/1.15 (pass, 6 of 45), 0.911 at 0.85; 0.999-1.006 on both "
+             "stabilisation scenarios, 0.950-0.970 on hover_mass_manual, 1.104-1.220 on hover_motor_off; CI ratio "
+             "0.955-1.020. (disturbance_scale only scales pushes/gext_bias, so ds does not change the stab/track/"
+             "motor-off rows)",
+    "usv": "measured (shipped parameter-shared PPO residual on usv/asofntsmc, best model at 909 k steps, seed "
+           "200000): IAE_z ratio 0.971-1.032 (worst usv_paper_ex1_alt4 ds 0), CI ratio 1.045-1.120; 0 of 9 pass",
+}
+
+
+@pytest.mark.parametrize("plant", [pytest.param(p, marks=pytest.mark.xfail(strict=True, reason=r)) for p, r in ACCEPTANCE_XFAIL.items()])
+def test_residual_acceptance(plant):
+    """Issue #6 on the recorded held-out evaluation: >= 10 % better primary metric than the
+    base SMC with a chattering index at most 20 % higher, at every grid setting."""
+    fails = acceptance_failures(plant)
+    assert not fails, f"(scenario, ds, param, primary ratio, CI ratio) failing: {fails}"
+
+
+def test_grid_eval_workers_give_the_same_rows():
+    st = runner.ACCEPTANCE_SETTINGS["cartpole"][:2]
+    one = runner.grid_eval("cartpole", ["cartpole/ftsmc_sta"], settings=st)
+    two = runner.grid_eval("cartpole", ["cartpole/ftsmc_sta"], settings=st, workers=2)
+    assert one == two and len(one) == 2

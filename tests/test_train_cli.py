@@ -220,6 +220,7 @@ def test_best_model_exported_with_the_statistics_saved_with_it(tmp_path):
     np.testing.assert_array_equal(d_best["obs_norm"]["var"], best.obs_rms.var)
     np.testing.assert_array_equal(d_final["obs_norm"]["mean"], final.obs_rms.mean)
     assert d_best["obs_norm_file"] == runner.BEST_VECNORMALIZE
+    assert d_best["model_timesteps"] == 1024 and d_final["model_timesteps"] == d_final["timesteps"] >= 1536
     # a normalised best model without its statistics is refused, not silently paired
     (out / runner.BEST_VECNORMALIZE).unlink()
     with pytest.raises(ConfigError, match="vecnormalize_best.pkl"):

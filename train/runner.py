@@ -754,6 +754,17 @@ def _run_segment(run_dir: Path, meta: dict[str, Any], cfg: dict[str, Any], args:
 
 
 # ------------------------------------------------------------------------------ shipping
+def _model_timesteps(run_dir: Path, model_file: str, meta: dict[str, Any]) -> int:
+    """Training timesteps of ``model_file``: the run's total, or for best_model.zip those of
+    the periodic evaluation with the best return (when it was saved)."""
+    path = run_dir / "evaluations.json"
+    if Path(model_file).name == "best_model.zip" and path.exists():
+        hist = json.loads(path.read_text())
+        if hist:
+            return int(max(hist, key=lambda h: h["return"])["timesteps"])
+    return int(meta.get("timesteps", 0))
+
+
 def export_policy(run_dir: str | Path, dest: str | Path, model_file: str = "model.zip", plant: str | None = None) -> Path:
     """Write a shipped-policy folder (see :mod:`agents.learned`) from a finished run.
 
@@ -791,6 +802,7 @@ def export_policy(run_dir: str | Path, dest: str | Path, model_file: str = "mode
         "source_run": run_dir.name,
         "model_file": model_file,
         "timesteps": int(meta.get("timesteps", 0)),
+        "model_timesteps": _model_timesteps(run_dir, model_file, meta),
     }
     if spec["kind"] != "rl":
         desc["residual"] = {"base": spec["base"], "scale": spec.get("scale"), "agent_period": spec.get("agent_period", 1),
@@ -913,20 +925,36 @@ def policy_episode(env_id: str, policy_name: str, setting: dict[str, Any], seed:
     return out
 
 
+def _one_thread() -> None:
+    import torch
+
+    torch.set_num_threads(1)
+
+
+def _episode_task(task: tuple) -> dict[str, Any]:
+    return policy_episode(*task)
+
+
 def grid_eval(plant: str, policy_names: list[str], seeds: list[int] = SHIPPED_EVAL_SEEDS,
-              settings: list[dict] | None = None) -> list[dict[str, Any]]:
-    """Rows {setting, policy, seed, primary, ci, ...} over the acceptance settings."""
-    rows = []
-    for st in settings or ACCEPTANCE_SETTINGS[plant]:
-        for name in policy_names:
-            for s in seeds:
-                m = policy_episode(PLAIN_IDS[plant], name, st, int(s))
-                rows.append({"setting": dict(st), "policy": name, "seed": int(s), **m})
-    return rows
+              settings: list[dict] | None = None, workers: int = 1) -> list[dict[str, Any]]:
+    """Rows {setting, policy, seed, primary, ci, ...} over the acceptance settings; ``workers``
+    > 1 runs the episodes in that many processes (each episode builds its own env and policy,
+    so the numbers do not depend on it)."""
+    keys = [(dict(st), name, int(s)) for st in settings or ACCEPTANCE_SETTINGS[plant] for name in policy_names for s in seeds]
+    tasks = [(PLAIN_IDS[plant], name, st, s) for st, name, s in keys]
+    if workers > 1:
+        import multiprocessing as mp
+        from concurrent.futures import ProcessPoolExecutor
+
+        with ProcessPoolExecutor(workers, mp_context=mp.get_context("forkserver"), initializer=_one_thread) as ex:
+            ms = list(ex.map(_episode_task, tasks))
+    else:
+        ms = [_episode_task(t) for t in tasks]
+    return [{"setting": st, "policy": name, "seed": s, **m} for (st, name, s), m in zip(keys, ms)]
 
 
 def record_shipped_eval(plant: str, kind: str, base: str | None = None, folder: str | Path | None = None,
-                        seeds: tuple[int, ...] = SHIPPED_EVAL_SEEDS) -> dict[str, Any]:
+                        seeds: tuple[int, ...] = SHIPPED_EVAL_SEEDS, workers: int = 1) -> dict[str, Any]:
     """Run the shipped ``<plant>/<kind>`` (and its base) over the acceptance settings on the
     evaluation seeds and write ``eval.json`` next to the weights: the numbers
     tests/test_shipped_policies.py reproduces and judges the acceptance on."""
@@ -940,7 +968,7 @@ def record_shipped_eval(plant: str, kind: str, base: str | None = None, folder: 
         raise ConfigError(f"evaluation seeds {sorted(used & set(seeds))} were used in training")
     names = [f"{plant}/{kind}"] + ([base] if base else [])
     t0 = time.time()
-    rows = grid_eval(plant, names, seeds=list(seeds))
+    rows = grid_eval(plant, names, seeds=list(seeds), workers=workers)
     from eval.protocol import get_protocol
 
     proto = get_protocol(PLAIN_IDS[plant])
