@@ -51,7 +51,11 @@ python -m train --env smc_gym/QTRAttitude-v0 --algo ppo --timesteps 5000000 --se
   --out "$RUNS/qtr_rl" --eval-freq 300000 --checkpoint-freq 300000 --no-progress
 python -m train --env smc_gym/QuanserHover3DOF-v0 --algo ppo --timesteps 5000000 --seed 0 \
   --out "$RUNS/hover_rl" --eval-freq 300000 --checkpoint-freq 300000 --no-progress
-#@QTR2@
+# not shipped: a second QTR residual, learning rate 3e-4 (3x), stopped with SIGINT at 13 min
+# (409 600 steps): evaluation return -135.2, -134.9, -139.0, -142.6 against the base's -136.3
+# on the same plan (the first run, lr 1e-4: -132.7, -131.3, -129.6, -128.4, -127.7, final -126.5)
+# python -m train --env smc_gym/QTRAttitudeResidual-v0 --algo ppo --timesteps 5000000 --seed 1 \
+#   --set learning_rate=3e-4 --out "$RUNS/qtr_residual_lr3e-4" --eval-freq 100000 --checkpoint-freq 100000 --no-progress
 
 # export (model file per run: the checkpoint with the best evaluation return on the fixed
 # seeds 900.., except the QTR residual, whose final model scored better there) and record the
@@ -59,20 +63,21 @@ python -m train --env smc_gym/QuanserHover3DOF-v0 --algo ppo --timesteps 5000000
 python - <<PY
 from train.runner import export_policy, record_shipped_eval
 from agents.learned import TRAINED_DIR
-export_policy("$RUNS/qtr_residual", TRAINED_DIR / "qtr_residual", model_file="model.zip")
-for plant, kind in (("qtr", "rl"), ("hover", "residual"), ("hover", "rl"), ("usv", "residual")):
-    export_policy(f"$RUNS/{plant}_{kind}", TRAINED_DIR / f"{plant}_{kind}", model_file="best_model.zip")
-record_shipped_eval("qtr", "residual", base="qtr/lfntsm_eso")
-record_shipped_eval("qtr", "rl")
-record_shipped_eval("hover", "residual", base="hover/mstw")
-record_shipped_eval("hover", "rl")
-record_shipped_eval("usv", "residual", base="usv/asofntsmc")
+if __name__ == "__main__":  # the hover rl record uses worker processes
+    export_policy("$RUNS/qtr_residual", TRAINED_DIR / "qtr_residual", model_file="model.zip")
+    for plant, kind in (("qtr", "rl"), ("hover", "residual"), ("hover", "rl"), ("usv", "residual")):
+        export_policy(f"$RUNS/{plant}_{kind}", TRAINED_DIR / f"{plant}_{kind}", model_file="best_model.zip")
+    record_shipped_eval("qtr", "residual", base="qtr/lfntsm_eso")
+    record_shipped_eval("qtr", "rl")  # base rows: the residual's eval.json
+    record_shipped_eval("hover", "residual", base="hover/mstw")
+    record_shipped_eval("hover", "rl", workers=2)
+    record_shipped_eval("usv", "residual", base="usv/asofntsmc")
 PY
 
 # Earlier attempts, not shipped (1 kHz attitude plants, agent_period 10; runs of 2026-12-13 on this machine, two
 # runs sharing the 2 cores at ~550-690 agent steps/s): none beat its base SMC on the paper grid
 # (paper scenarios x disturbance_scale {0,1,2} x inertia_scale {0.82,1,1.18} / {0.85,1,1.15},
-# full durations, paper seed 200000), so agents/trained/ has no qtr_residual / hover_residual.
+# full durations, paper seed 200000); the ones shipped above replaced them.
 #   QTR on qtr/lfntsm_eso, 350 k steps (best_model: eval at 143 k, exported with the final
 #   VecNormalize statistics), 509 s: ISE ratio 0.994-0.997 on 12
 #   settings, 1.06-1.09 on qtr_step at ds 1 and 2; CI ratio 0.98-1.00. (A first run with the
