@@ -137,17 +137,6 @@ SINGLE_TARGETS = {"smc_gym/CartPole-v0": 0.1, "smc_gym/QTRAttitude-v0": 0.25,
 BATCH_TARGETS = {"smc_gym/CartPole-v0": 0.2e6, "smc_gym/QTRAttitude-v0": 1e6, "smc_gym/QuanserHover3DOF-v0": 1e6}
 
 
-def _vec_cls(env_id: str):
-    """The class the vector entry point builds (without building one)."""
-    import importlib
-
-    mod, name = gym.spec(env_id).vector_entry_point.split(":")
-    fn = getattr(importlib.import_module(mod), name)
-    from smc_gym.envs.vector import SMCVectorEnv
-
-    return SMCVectorEnv if fn.__module__ == "smc_gym.envs.vector" else fn
-
-
 def machine_factors(peer1: float, peers_vec: dict) -> dict:
     """How much faster the ANCHORS machine ran each peer than this run did.
 
@@ -258,7 +247,7 @@ def main(argv=None) -> int:
             if has_vec:
                 row[f"N={n}"] = vector_rate(env_id, n, None, s, r)
                 row[f"N={n}+baseline"] = vector_rate(env_id, n, pol, s, r)
-        if has_vec and 1024 in args.sizes and hasattr(_vec_cls(env_id), "share_time"):
+        if has_vec and 1024 in args.sizes:
             row["N=1024+baseline, per-env time"] = vector_rate(env_id, 1024, pol, s, r, share_time=False)
         rows.append(row)
     usv_rows = []

@@ -44,6 +44,15 @@ def _singles(env_id, scenario, seeds, actions, duration):
     return out
 
 
+def _assert_equal_to_singles(V, S):
+    """Vector records V (step, env, ...) equal the single-env records S[j] to 1e-12."""
+    for j, rec in enumerate(S):
+        for k in ("obs", "state", "rew"):
+            np.testing.assert_allclose(V[k][:, j], rec[k], rtol=1e-12, atol=1e-12)
+        for k in ("term", "trunc"):
+            np.testing.assert_array_equal(V[k][:, j], rec[k])
+
+
 @pytest.mark.parametrize("env_id,scenario,_", CASES)
 def test_vector_equals_singles_with_autoreset(env_id, scenario, _):
     N, steps, duration = 3, 40, None
@@ -65,12 +74,7 @@ def test_vector_equals_singles_with_autoreset(env_id, scenario, _):
     V = {k: np.array(v) for k, v in V.items()}
     S = _singles(env_id, scenario, [11 + i for i in range(N)], actions, duration)
     assert V["trunc"].any()  # autoreset exercised
-    for j in range(N):
-        np.testing.assert_allclose(V["obs"][:, j], S[j]["obs"], rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(V["state"][:, j], S[j]["state"], rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(V["rew"][:, j], S[j]["rew"], rtol=1e-12, atol=1e-12)
-        np.testing.assert_array_equal(V["term"][:, j], S[j]["term"])
-        np.testing.assert_array_equal(V["trunc"][:, j], S[j]["trunc"])
+    _assert_equal_to_singles(V, S)
 
 
 @pytest.mark.parametrize("env_id,scenario,policy", CASES)
@@ -135,12 +139,7 @@ def test_vector_equals_singles_when_episodes_end_at_different_times(env_id, scen
     V = {k: np.array(v) for k, v in V.items()}
     assert V["term"][:, 0].any() and desync  # env 0 ended early and the clocks differed
     S = _singles(env_id, scenario, [5 + i for i in range(N)], actions, None)
-    for j in range(N):
-        np.testing.assert_allclose(V["obs"][:, j], S[j]["obs"], rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(V["state"][:, j], S[j]["state"], rtol=1e-12, atol=1e-12)
-        np.testing.assert_allclose(V["rew"][:, j], S[j]["rew"], rtol=1e-12, atol=1e-12)
-        np.testing.assert_array_equal(V["term"][:, j], S[j]["term"])
-        np.testing.assert_array_equal(V["trunc"][:, j], S[j]["trunc"])
+    _assert_equal_to_singles(V, S)
 
 
 @pytest.mark.parametrize("env_id,scenario,policy", CASES)

@@ -341,10 +341,10 @@ class QuanserHoverEnv(SMCEnv):
         vl = self.voltage_limit
         if vl is not None:
             # unrolled over the 4 motors (this hook runs every control step); on floats the
-            # clip is inlined (same values as min(max(v, -vl), vl), a NaN stays NaN)
+            # backend's clip (same values as min(max(v, -vl), vl), a NaN stays NaN)
             if xp is SCALAR:
-                nl = -vl
-                V = [nl if v < nl else (vl if v > vl else v) for v in V]
+                clip, nl = xp.clip, -vl
+                V = [clip(V[0], nl, vl), clip(V[1], nl, vl), clip(V[2], nl, vl), clip(V[3], nl, vl)]
             else:
                 lo, hi = xp.maximum, xp.minimum
                 V = [hi(lo(V[0], -vl), vl), hi(lo(V[1], -vl), vl), hi(lo(V[2], -vl), vl), hi(lo(V[3], -vl), vl)]
@@ -375,8 +375,6 @@ class QuanserHoverEnv(SMCEnv):
         q = self._q
         if q is None:
             t0, t1, t2 = x[0], x[1], x[2]
-        elif xp is SCALAR:  # quantize() inlined for floats: q * round(x / q)
-            t0, t1, t2 = q * round(x[0] / q), q * round(x[1] / q), q * round(x[2] / q)
         else:
             t0, t1, t2 = quantize(x[0], q, xp), quantize(x[1], q, xp), quantize(x[2], q, xp)
         a = self._a_rate

@@ -58,6 +58,7 @@ from smc_gym.envs.usv_formation import (
     Z_SCALE,
 )
 from smc_gym.envs.usv_single import USVFormationGymEnv
+from smc_gym.envs.vector import same_step
 from smc_gym.errors import InvalidActionError
 from smc_gym.scenarios import set_index, stack
 
@@ -272,7 +273,7 @@ class USVFormationVectorEnv(VectorEnv):
     # ------------------------------------------------------------------------ helpers
     def _rhs(self, k, t):
         """(plant rhs, its time argument): one float time while all envs are at step k[0]."""
-        if self.share_time and k[0] == k[-1] and (k == k[0]).all():
+        if self.share_time and same_step(k):
             self._f_shared.cache.clear()  # tau_w memo of this step's stage times (ds may have changed)
             return self._f_shared, float(t[0])
         return self._f, t

@@ -255,8 +255,7 @@ class SMCVectorEnv(VectorEnv):
         once for the batch instead of once per env, with the same values; the hooks broadcast
         them. After unequal episode ends, t is the (N,) array of each env's own time.
         """
-        k = self._k
-        if self.share_time and k[0] == k[-1] and (k == k[0]).all():
+        if self.share_time and same_step(self._k):
             return float(self._t[0])
         return self._t.copy()
 
@@ -277,6 +276,11 @@ class SMCVectorEnv(VectorEnv):
             "disturbance": _rows(dist, N).T.copy() if dist else np.zeros((N, 0)),
             "diverged": np.zeros(N, dtype=bool),
         }
+
+
+def same_step(k: np.ndarray) -> bool:
+    """True when every env's step counter in ``k`` (N,) is the same (synchronous episodes)."""
+    return bool(k[0] == k[-1] and (k == k[0]).all())
 
 
 def _rows(comps, N: int) -> np.ndarray:
