@@ -13,7 +13,8 @@ constructor keywords:
   (agent-observation entries kept), ``rescale_action`` (pure RL: the agent acts in [-1, 1],
   rescaled to the physical Box), ``termination_penalty``, ``action_coef`` (``coef dt mean(a^2)``), ``train_variants`` (env-kwarg overrides crossed with
   ``train_scenarios``), ``max_wall_time_s`` (training ends, as done, past this
-  wall time), ``train_seed_range``, ``noise_type``/``noise_std`` (TD3);
+  wall time), ``warm_start`` (behaviour cloning of a scripted expert before PPO,
+  :mod:`train.warmstart`), ``train_seed_range``, ``noise_type``/``noise_std`` (TD3);
 * everything else goes to the SB3 algorithm (``learning_rate``, ``n_steps``, ``gamma``, ...);
   ``policy_kwargs`` is a plain mapping (``net_arch``, ``activation_fn`` as a name such as
   ``"tanh"``, ``log_std_init``), never a string to evaluate (the zoo evaluates strings; we
@@ -61,6 +62,7 @@ RUN_KEYS = frozenset(
         "action_coef",
         "train_variants",
         "max_wall_time_s",
+        "warm_start",
     }
 )
 
@@ -88,6 +90,7 @@ RUN_DEFAULTS: dict[str, Any] = {
     "train_variants": None,  # env-kwarg overrides crossed with train_scenarios (one member per episode)
     "max_wall_time_s": None,  # stop training (status done) once the run's wall time exceeds this (s)
     "action_coef": 0.0,  # training reward - coef * dt * mean(a^2) (agent action in [-1, 1])
+    "warm_start": None,  # behaviour cloning of a scripted expert before PPO (train/warmstart.py)
 }
 
 

@@ -559,6 +559,16 @@ def build_model(algo: str, algo_kw: dict[str, Any], run: dict[str, Any], venv, s
     return _algo_cls(algo)(run.get("policy", "MlpPolicy"), venv, seed=seed, verbose=0, device="cpu", tensorboard_log=tb, **kw)
 
 
+def _warm_start(model: Any, venv, ws: dict[str, Any], spec: dict[str, Any], seed: int) -> dict[str, Any]:
+    """Behaviour-clone the run's ``warm_start`` expert into ``model`` (see :mod:`train.warmstart`)."""
+    from train.warmstart import warm_start
+
+    scale = ws.get("scale", spec.get("scale")) if isinstance(ws, dict) else None
+    if scale is None:
+        raise ConfigError("warm_start needs the residual scale: train a residual id, or give warm_start.scale")
+    return warm_start(model, venv, ws, scale, seed)
+
+
 # ------------------------------------------------------------------------------ metadata
 def git_info() -> dict[str, Any]:
     root = Path(__file__).resolve().parents[1]
@@ -696,6 +706,10 @@ def _run_segment(run_dir: Path, meta: dict[str, Any], cfg: dict[str, Any], args:
             meta["wall_time_s"] = float(state.get("wall_time_s", meta.get("wall_time_s", 0.0)))
         else:
             model = build_model(algo, algo_kw, run, venv, seed, tb)
+            if run.get("warm_start"):
+                meta["warm_start"] = _warm_start(model, venv, run["warm_start"], spec, seed)
+                # a run interrupted from here resumes from the warm-started weights
+                ck.save_checkpoint(model, run_dir, {"wall_time_s": time.time() - t0})
         ck.atomic_write_json(run_dir / "run.json", meta)
         target = int(cfg["n_timesteps"])
         if spec["kind"] == "multiagent":

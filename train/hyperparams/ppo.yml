@@ -85,9 +85,14 @@ smc_gym/CartPole-v0:
 # rate, an action penalty pulling the residual to zero where it does not pay; training over
 # the acceptance range: the paper step scenarios and the random steps of qtr_train crossed
 # with inertia factors 0.82 / U[0.88, 1.12] / 1.18 (disturbance_scale ~ U[0, 2] per episode).
+# PPO from a zero residual (lr 1e-4, action_coef 0.1) reached ISE 0.84-0.97 of the base in
+# 24 min; so the run starts from a behaviour-cloned PD correction on the observed angle
+# error (kp 20 N m/rad, the hand-set gain of scripts/residual_bounds.py: ISE 0.40-0.61 of the
+# base) and fine-tunes with a low learning rate and small noise (3e-5, log std -3: lr 1e-4
+# eroded the warm start in scripts/experiments/qtr_residual_warmstart.py); no action penalty.
 smc_gym/QTRAttitudeResidual-v0:
   max_wall_time_s: 1320  # <= 22 min of training on this machine (issue: <= 30 min)
-  n_timesteps: !!float 7e5
+  n_timesteps: !!float 4e5
   n_envs: 8
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0}
   train_scenarios: [qtr_train, qtr_step]
@@ -95,19 +100,20 @@ smc_gym/QTRAttitudeResidual-v0:
                    {inertia_scale: 1.18, disturbance_scale: random}]
   eval_scenarios: [qtr_step, qtr_train]
   eval_episodes: 8
+  warm_start: {expert: pd, y: [0, 1, 2], r: [3, 4, 5], kp: 20.0, steps: 8000, epochs: 30, log_std: -3.0}
   chatter_coef: 0.0
-  action_coef: 0.1
-  n_steps: 512
+  action_coef: 0.0
+  n_steps: 256
   batch_size: 256
   n_epochs: 10
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: !!float 1e-4
+  learning_rate: !!float 3e-5
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs:
     net_arch: [64, 64]
-    log_std_init: -2.5
+    log_std_init: -3.0
 
 # Hover residual on MSTW: the base is near-perfect on the smooth paper tracks (MQE ~ 0.002
 # deg^2), where an earlier residual added ~0.3 deg^2 of noise; same measures as the QTR, with
