@@ -94,9 +94,13 @@ def main(argv=None) -> int:
     ap.add_argument("--plant", nargs="*", default=["qtr", "hover", "cartpole"], choices=sorted(PLANTS))
     ap.add_argument("--settings", choices=("all", "nominal"), default="all",
                     help="all: the whole acceptance grid; nominal: only the settings without parameter mismatch")
+    ap.add_argument("--kp", type=float, help="override the plant's proportional gain")
+    ap.add_argument("--kd", type=float, help="override the plant's derivative gain")
     args = ap.parse_args(argv)
     for plant in args.plant:
         env_id, res_id, idx, kp, kd = PLANTS[plant]
+        kp = kp if args.kp is None else args.kp
+        kd = kd if args.kd is None else args.kd
         _, base, scale, period = RESIDUAL_ENVS[res_id]
         settings = ACCEPTANCE_SETTINGS[plant]
         if args.settings == "nominal":  # mismatch factor 1 (or none), every disturbance scale

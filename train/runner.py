@@ -420,8 +420,10 @@ BEST_VECNORMALIZE = "vecnormalize_best.pkl"
 def vecnormalize_file(model_file: str) -> str:
     """The VecNormalize statistics that belong to ``model_file`` of a run folder:
     ``best_model.zip`` -> ``vecnormalize_best.pkl`` (saved with it at the new best),
-    ``model.zip`` -> ``vecnormalize.pkl`` (saved at the end)."""
-    return BEST_VECNORMALIZE if Path(model_file).name == "best_model.zip" else "vecnormalize.pkl"
+    ``model.zip`` -> ``vecnormalize.pkl`` (saved at the end), and a checkpoint's
+    ``checkpoints/step_N/model.zip`` -> the ``vecnormalize.pkl`` beside it."""
+    p = Path(model_file)
+    return str(p.parent / (BEST_VECNORMALIZE if p.name == "best_model.zip" else "vecnormalize.pkl"))
 
 
 def save_vecnormalize(model: Any, path: Path) -> bool:
@@ -912,8 +914,10 @@ ACCEPTANCE_SETTINGS: dict[str, list[dict[str, Any]]] = {
 }
 
 
-def policy_episode(env_id: str, policy_name: str, setting: dict[str, Any], seed: int) -> dict[str, Any]:
-    """Metrics of one deterministic episode of a registered policy, computed exactly as the
+def policy_episode(env_id: str, policy_name: str | Callable[[gym.Env], Any], setting: dict[str, Any],
+                   seed: int) -> dict[str, Any]:
+    """Metrics of one deterministic episode of a registered policy (or of ``policy_name(env)``
+    when it is a factory, e.g. a run folder not shipped yet), computed exactly as the
     leaderboard does (:func:`eval.episodes.episode_metrics` under the env's protocol):
     ``primary`` (the protocol's primary metric: cart-pole IAE, QTR ISE, hover MQE, USV IAE_z),
     ``ci`` (its chattering index), ``iae``, ``ise``, ``mqe``, ``return``, ``success``."""
@@ -926,7 +930,7 @@ def policy_episode(env_id: str, policy_name: str, setting: dict[str, Any], seed:
     proto = get_protocol(env_id)
     env = gym.make(env_id, disable_env_checker=True, **setting)
     try:
-        pol = agents.make_policy(policy_name, env)
+        pol = agents.make_policy(policy_name, env) if isinstance(policy_name, str) else policy_name(env)
         keys = tuple(proto.info_keys) + (("formation_error",) if proto.error_source == "formation_error" else ())
         traj = rollout(env, pol, seed=int(seed), info_keys=keys)
         m = lb_metrics(traj, proto, env, get_scenario(setting["scenario"], proto.plant))

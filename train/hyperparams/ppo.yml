@@ -26,6 +26,12 @@ default:
 # Evaluation during training uses the full 10 s. The agent sees [theta,
 # thetadot, theta_d, thetadot_d, thetaddot_d, u_base/50]: the cart position/velocity run
 # away (x_c reaches -170 m in case 2) and do not enter the pole's dynamics.
+# PPO from a zero residual (lr 3e-4, action penalty 0.3) passed 14 of 18 acceptance settings
+# (IAE 1.36-1.51 of the base in case 2 with large uncertainty); so the run starts from a
+# behaviour-cloned P correction on the observed angle error, kp 30 N/rad (scripts/
+# residual_bounds.py --plant cartpole --kp 30: IAE 0.39-0.52 of the base with a CI at most
+# 1.10x on all 18 settings; kp 100 raised the CI 1.27-1.37x at disturbance factor 2), then
+# low-learning-rate PPO with small noise.
 smc_gym/CartPoleResidual-v0:
   n_timesteps: !!float 4e5
   n_envs: 4
@@ -34,8 +40,9 @@ smc_gym/CartPoleResidual-v0:
   eval_env_kwargs: {duration: 10.0}
   train_scenarios: [cartpole_paper_case1_train, cartpole_paper_case2_train]
   obs_indices: [0, 1, 4, 5, 6, 7]
-  chatter_coef: 0.0  # a du penalty made PPO park the mean in saturation (clipped noise is cheaper)
-  action_coef: 0.3  # pulls the residual to zero where it does not pay (else it drifts to +5 N)
+  warm_start: {expert: pd, y: [0], r: [2], kp: 30.0, steps: 8000, epochs: 30, log_std: -3.0}
+  chatter_coef: 0.0
+  action_coef: 0.0
   abs_error_coef: 1.0
   abs_error_scale: 0.1
   termination_penalty: 50.0
@@ -44,12 +51,12 @@ smc_gym/CartPoleResidual-v0:
   n_epochs: 10
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: !!float 3e-4
+  learning_rate: !!float 3e-5
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs:
     net_arch: [64, 64]
-    log_std_init: -1.0
+    log_std_init: -3.0
 
 # Pure RL on the plain cart-pole (agent acts in [-1, 1] -> u = 50 a N), same protocol and
 # budget as the residual; sees [theta, thetadot, theta_d, thetadot_d, thetaddot_d].
@@ -116,12 +123,14 @@ smc_gym/QTRAttitudeResidual-v0:
     log_std_init: -3.0
 
 # Hover residual on MSTW: the base is near-perfect on the smooth paper tracks (MQE ~ 0.002
-# deg^2), where an earlier residual added ~0.3 deg^2 of noise; same measures as the QTR, with
-# a stronger action penalty, and the paper scenarios themselves in the training mixture
-# (inertia_scale ~ U[0.85, 1.15], disturbance_scale ~ U[0, 2] per episode).
+# deg^2), where a residual from scratch added noise (0.87-1.22 of the base after 19 min with an
+# action penalty of 1.0). As for the QTR: a warm start from the PD correction of
+# scripts/residual_bounds.py (kp 2 N m/rad, kd 0.2 N m s/rad on the measured rates: MQE
+# 0.17-0.84 of the base on the whole grid), then low-learning-rate PPO with small noise over
+# the paper scenarios (inertia_scale ~ U[0.85, 1.15], disturbance_scale ~ U[0, 2] per episode).
 smc_gym/QuanserHover3DOFResidual-v0:
   max_wall_time_s: 1320  # <= 22 min of training on this machine (issue: <= 30 min)
-  n_timesteps: !!float 5.5e5
+  n_timesteps: !!float 4e5
   n_envs: 8
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0}
   train_scenarios: [hover_train, hover_track, hover_motor_off, hover_mass_manual, hover_stab_mstw_ic]
@@ -129,14 +138,16 @@ smc_gym/QuanserHover3DOFResidual-v0:
   eval_scenarios: [hover_track, hover_motor_off, hover_mass_manual, hover_stab_mstw_ic, hover_stab_stw_ic]
   eval_env_kwargs: {inertia_scale: random, disturbance_scale: random}
   eval_episodes: 5
+  warm_start: {expert: pd, y: [0, 1, 2], r: [6, 7, 8], yd: [3, 4, 5], rd: [9, 10, 11], kp: 2.0, kd: 0.2,
+               steps: 8000, epochs: 30, log_std: -3.0}
   chatter_coef: 0.0
-  action_coef: 1.0
-  n_steps: 512
+  action_coef: 0.0
+  n_steps: 256
   batch_size: 256
   n_epochs: 10
   gamma: 0.99
   gae_lambda: 0.95
-  learning_rate: !!float 1e-4
+  learning_rate: !!float 3e-5
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs:
