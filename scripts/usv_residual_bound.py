@@ -71,6 +71,7 @@ from smc_gym.registration import RESIDUAL_ENVS
 from smc_gym.rollout import rollout
 from smc_gym.scenarios import get_scenario
 from train.runner import ACCEPTANCE_SETTINGS
+from train.warmstart import usv_pd_action
 
 SEED = 200_000  # the paper seed of the shipped-policy evaluation; never a training seed
 ENV_ID = "smc_gym/USVFormation-v0"
@@ -81,7 +82,7 @@ _, BASE, SCALE, PERIOD = RESIDUAL_ENVS[RES_ID]  # usv/asofntsmc, (200, 200, 50),
 # etadot (3-5), a (6-8), then D slots of 12 from 9: present, is_leader, w_ij, eta_j + E_ij (3),
 # etadot_j (3), a_j (3); leader jerk (3), t (1): 13 + 12 D floats (37 for D = 2). The residual
 # wrappers append u_base / tau_max (3): 16 + 12 D (40). Both lengths are accepted.
-OWN, SLOT = 9, 12
+
 
 DEFAULT_PARAMS: dict[str, Any] = {
     "kp": (1.0e4, 1.0e4, 1.0e4),  # N/m, N/m, N m/rad on z (inertial frame, before R^T)
@@ -90,46 +91,17 @@ DEFAULT_PARAMS: dict[str, Any] = {
 }
 
 
-def _n_slots(n_obs: int) -> int:
-    if (n_obs - 13) % SLOT == 0 and n_obs >= 13 + SLOT:
-        return (n_obs - 13) // SLOT  # plain follower observation
-    if (n_obs - 16) % SLOT == 0 and n_obs >= 16 + SLOT:
-        return (n_obs - 16) // SLOT  # residual-env observation (+ u_base / tau_max)
-    raise ValueError(f"not a USV follower observation length: {n_obs} (expected 13 + 12 D or 16 + 12 D)")
-
-
-def formation_errors(obs: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(z, zdot, psi) of a batch (n, n_obs) of follower observations (inertial frame).
-
-    z = eta_i - sum_k present_k w_k P_k (P_k = eta_j + E_ij at obs[12+12k:15+12k]), zdot the
-    same with etadot (obs[3:6], obs[15+12k:18+12k]), psi = obs[2].
-    """
-    o = np.atleast_2d(np.asarray(obs, dtype=np.float64))
-    z, zd = o[:, 0:3].copy(), o[:, 3:6].copy()
-    for k in range(_n_slots(o.shape[1])):
-        b = OWN + SLOT * k
-        w = (o[:, b] * o[:, b + 2])[:, None]  # present * w_ij
-        z -= w * o[:, b + 3:b + 6]
-        zd -= w * o[:, b + 6:b + 9]
-    return z, zd, o[:, 2]
-
-
 def usv_expert_action(obs: np.ndarray, params: dict | None = None) -> np.ndarray:
     """Residual action in [-1, 1]^3 of one follower: obs (n_obs,) -> (3,), or (n, n_obs) -> (n, 3).
 
     ``a = clip(-R(psi)^T (kp z + kd zdot) / scale, -1, 1)``, z and zdot the generalized
-    formation error and its rate from the observation (:func:`formation_errors`), R(psi) the
+    formation error and its rate from the observation (:func:`train.warmstart.usv_pd_action`), R(psi) the
     body-to-inertial rotation (R^T f = [c f_x + s f_y, -s f_x + c f_y, f_psi]). Pure and
     stateless; ``params`` overrides :data:`DEFAULT_PARAMS` (kp, kd, scale: 3 each).
     """
     p = {**DEFAULT_PARAMS, **(params or {})}
-    single = np.asarray(obs).ndim == 1
-    z, zd, psi = formation_errors(obs)
-    f = -(np.asarray(p["kp"], dtype=np.float64) * z + np.asarray(p["kd"], dtype=np.float64) * zd)  # inertial
-    c, s = np.cos(psi), np.sin(psi)
-    body = np.stack([c * f[:, 0] + s * f[:, 1], -s * f[:, 0] + c * f[:, 1], f[:, 2]], axis=1)
-    a = np.clip(body / np.asarray(p["scale"], dtype=np.float64), -1.0, 1.0)
-    return a[0] if single else a
+    a = usv_pd_action(obs, p["kp"], p["kd"], p["scale"])  # the same function smc-train's warm start clones
+    return a[0] if np.asarray(obs).ndim == 1 else a
 
 
 class ScriptedResidual:

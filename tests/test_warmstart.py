@@ -43,9 +43,13 @@ def test_usv_expert_zero_in_formation_and_rotates_into_body_frame():
                                                              ([0.0, 0.0, math.pi / 2], [0.0, 0.0, 0.0], 0.5)])
     a = warmstart.usv_pd_action(off, 100.0, 0.0, scale)
     np.testing.assert_allclose(a, [[0.0, 0.5, 0.0]], atol=1e-12)  # 100 N / 200 N
-    # an absent slot (present = 0) does not count, whatever its contents
-    off[9 + 12] = 0.0
-    np.testing.assert_allclose(warmstart.usv_pd_action(off, 100.0, 0.0, scale), [[0.0, 0.25, 0.0]], atol=1e-12)
+    # an absent slot (present = 0) does not count, whatever its contents; the plain
+    # observation (without the 3 base-action entries) reads the same
+    one = _usv_obs([1.0, 0.0, math.pi / 2], [0.0, 0.0, 0.0], [([0.0, 0.0, math.pi / 2], [0.0, 0.0, 0.0], 1.0),
+                                                             ([7.0, -3.0, 1.0], [2.0, 1.0, 0.5], 0.5)])
+    one[9 + 12] = 0.0
+    np.testing.assert_allclose(warmstart.usv_pd_action(one, 100.0, 0.0, scale), [[0.0, 0.5, 0.0]], atol=1e-12)
+    np.testing.assert_allclose(warmstart.usv_pd_action(one[:-3], 100.0, 0.0, scale), [[0.0, 0.5, 0.0]], atol=1e-12)
 
 
 def test_unknown_expert_and_missing_keys_are_clear_errors():

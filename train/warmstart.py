@@ -28,7 +28,8 @@ Experts (``warm_start.expert``):
 from __future__ import annotations
 
 import time
-from typing import Any, Callable
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
@@ -58,27 +59,27 @@ def pd_action(obs: np.ndarray, y: list[int], r: list[int], kp, scale, kd=0.0,
     return np.clip(-u / np.asarray(scale, dtype=np.float64)[: e.shape[1]], -1.0, 1.0)
 
 
-def usv_pd_action(obs: np.ndarray, kp, kd, scale, n_slots: int = 2) -> np.ndarray:
-    """The USV formation expert on a batch of one follower's residual observations ``(n, obs_dim)``.
+def usv_pd_action(obs: np.ndarray, kp, kd, scale) -> np.ndarray:
+    """The USV formation expert on a batch of one follower's observations ``(n, obs_dim)``.
 
-    From the observation alone (layout: ``smc_gym.envs.usv_formation``): the formation error
-    ``z_i = sum_j w_ij (eta_i - (eta_j + E_ij))`` and its rate from the neighbours' etadot,
-    a PD force in the inertial frame ``-(kp z + kd zdot)``, rotated into the body frame with
-    ``psi_i``: ``a = clip(R(psi_i)^T f / scale, -1, 1)``.
+    From the observation alone (layout: ``smc_gym.envs.usv_formation``; the plain 13 + 12 D
+    floats, optionally followed by the 3 of the normalised base action): the generalized
+    formation error ``z_i = eta_i - sum_j w_ij (eta_j + E_ij)`` (the weights of the present
+    slots sum to 1) and its rate from the etadot's, a PD force in the inertial frame
+    ``f = -(kp z + kd zdot)`` rotated into the body frame with ``psi_i``:
+    ``a = clip(R(psi_i)^T f / scale, -1, 1)`` (scripts/usv_residual_bound.py measures it).
     """
     from smc_gym.envs.usv_formation import OWN, SLOT
 
     obs = np.atleast_2d(np.asarray(obs, dtype=np.float64))
-    eta, etad = obs[:, 0:3], obs[:, 3:6]
-    z = np.zeros_like(eta)
-    zd = np.zeros_like(eta)
-    for k in range(n_slots):
+    z, zd = obs[:, 0:3].copy(), obs[:, 3:6].copy()
+    for k in range((obs.shape[1] - OWN - 4) // SLOT):
         b = OWN + SLOT * k
         w = (obs[:, b] * obs[:, b + 2])[:, None]  # present * w_ij
-        z += w * (eta - obs[:, b + 3:b + 6])
-        zd += w * (etad - obs[:, b + 6:b + 9])
+        z -= w * obs[:, b + 3:b + 6]
+        zd -= w * obs[:, b + 6:b + 9]
     f = -(np.asarray(kp, dtype=np.float64) * z + np.asarray(kd, dtype=np.float64) * zd)
-    c, s = np.cos(eta[:, 2]), np.sin(eta[:, 2])
+    c, s = np.cos(obs[:, 2]), np.sin(obs[:, 2])
     body = np.stack([c * f[:, 0] + s * f[:, 1], -s * f[:, 0] + c * f[:, 1], f[:, 2]], axis=1)
     return np.clip(body / np.asarray(scale, dtype=np.float64), -1.0, 1.0)
 
@@ -95,7 +96,7 @@ def make_expert(ws: dict[str, Any], scale) -> Callable[[np.ndarray], np.ndarray]
         for key in ("kp", "kd"):
             if key not in ws:
                 raise ConfigError(f"warm_start expert 'usv_pd' needs {key!r} (got keys {sorted(ws)})")
-        return lambda o: usv_pd_action(o, ws["kp"], ws["kd"], scale, int(ws.get("n_slots", 2)))
+        return lambda o: usv_pd_action(o, ws["kp"], ws["kd"], scale)
     raise ConfigError(f"unknown warm_start expert {name!r}; allowed: ['pd', 'usv_pd']")
 
 

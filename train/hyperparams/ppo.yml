@@ -220,25 +220,31 @@ smc_gym/USVFormationResidual-v0:
 # Parameter-shared residual over every USV follower (PettingZoo env -> SuperSuit vec env;
 # n_envs copies of the formation, each contributing one entry per follower). Randomised
 # training scenario usv_train (perturbed initial states, disturbance_scale ~ U[0, 2]);
-# normalised observations (positions in m, speeds, the base's torques), small initial std,
-# action penalty towards the base alone, periodic evaluation on the paper scenario and usv_train.
+# normalised observations (positions in m, speeds, the base's torques), periodic evaluation
+# on the paper scenario and usv_train. PPO from a zero residual reached IAE_z 0.97-1.03 of
+# the base in 22 min; so the run starts from a behaviour-cloned saturated PD correction on the
+# observed formation error (scripts/usv_residual_bound.py: kp 1e4, kd -3000/-3000/-1000, i.e.
+# close to -scale sign(R^T z(t - 0.3 s)); IAE_z 0.79-0.87 of the base, CI 0.80-0.94 on the 9
+# acceptance settings), then low-learning-rate PPO with small noise and no action penalty.
 usv_formation_v0:
   max_wall_time_s: 1320  # <= 22 min of training on this machine (issue: <= 30 min)
-  n_timesteps: !!float 1e6
+  n_timesteps: !!float 6e5
   n_envs: 4
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0}
   train_scenarios: [usv_train]
   eval_scenarios: [usv_paper_ex1, usv_train, usv_paper_ex1_pos, usv_paper_ex1_alt4]
   eval_episodes: 8
-  action_coef: 0.1
+  warm_start: {expert: usv_pd, kp: [10000.0, 10000.0, 10000.0], kd: [-3000.0, -3000.0, -1000.0],
+               steps: 8000, epochs: 30, log_std: -3.0}
+  action_coef: 0.0
   n_steps: 512
   batch_size: 256
   n_epochs: 10
   gamma: 0.995
   gae_lambda: 0.95
-  learning_rate: !!float 1e-4
+  learning_rate: !!float 3e-5
   clip_range: 0.2
   ent_coef: 0.0
   policy_kwargs:
     net_arch: [64, 64]
-    log_std_init: -2.0
+    log_std_init: -3.0
