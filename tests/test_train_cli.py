@@ -279,3 +279,34 @@ def test_wall_time_limit_ends_the_run_as_done(tmp_path):
     assert 0 < meta["timesteps"] < 10**6
     assert meta["stopped_at_wall_limit"]["timesteps"] == meta["timesteps"]
     assert 1.0 < meta["segments"][0]["wall_time_s"] < 60
+
+
+def test_usv_training_mixture_draws_every_scenario_and_restores_its_seed_state():
+    """usv_formation_v0 trains over train_scenarios x train_variants (one member per episode,
+    drawn from the reset seed), and the episode-seed state survives a checkpoint round trip."""
+    pytest.importorskip("supersuit")
+    from train import multiagent
+
+    spec = {"kind": "multiagent", "env_id": "usv_formation_v0", "base": "usv/asofntsmc"}
+    run = {"train_scenarios": ["usv_train", "usv_paper_ex1_pos"], "train_variants": [{"disturbance_scale": "random"}]}
+    venv = multiagent.make_multiagent_vec_env(dict(spec), run, seed=0, n_envs=1, vec="dummy")
+    members = [multiagent.make_residual_parallel(spec, r, sc, training=True, seed=k)
+               for k, (sc, r) in enumerate(runner.train_mixture(run))]
+    env = multiagent.ScenarioMixtureParallel(members, seed=0)
+    seen = []
+    obs, _ = env.reset(seed=5)
+    for _ in range(12):
+        seen.append(env.current.par.scenario.name)
+        env.reset()
+    assert set(seen) == {"usv_train", "usv_paper_ex1_pos"}
+    assert obs[env.possible_agents[0]].shape == env.observation_space(env.possible_agents[0]).shape
+    st = env.get_seed_state()
+    a = [(env.reset()[1][env.possible_agents[0]]["episode_seed"], env.current.par.scenario.name) for _ in range(4)]
+    env.set_seed_state(st)
+    b = [(env.reset()[1][env.possible_agents[0]]["episode_seed"], env.current.par.scenario.name) for _ in range(4)]
+    assert a == b
+    o = venv.reset()  # the SB3 vec env over the mixture: one row per follower
+    assert o.shape[0] == 2
+    o, r, d, _ = venv.step(np.zeros((2, 3), np.float32))
+    assert np.all(np.isfinite(o)) and np.all(np.isfinite(r))
+    venv.close()

@@ -161,6 +161,62 @@ def make_residual_parallel(spec: dict[str, Any], run: dict[str, Any], scenario: 
     )
 
 
+class ScenarioMixtureParallel(ParallelEnv):
+    """One of several :class:`ResidualParallelEnv` (same agents and spaces) per episode, drawn
+    from the reset seed's generator: the parallel analogue of :class:`train.runner.ScenarioMixture`,
+    so that parameter-shared training covers every member of ``train_mixture(run)``."""
+
+    metadata = ResidualParallelEnv.metadata
+
+    def __init__(self, members: list[ResidualParallelEnv], seed: int | None = None) -> None:
+        a0 = members[0].possible_agents
+        if any(m.possible_agents != a0 for m in members):
+            raise ValueError("every scenario of a USV training mixture needs the same followers")
+        self.members = members
+        self.possible_agents = list(a0)
+        self._rng = np.random.default_rng(None if seed is None else [int(seed), 1])
+        self.current = members[0]
+        self.render_mode = None
+
+    @property
+    def agents(self) -> list[str]:
+        return self.current.agents
+
+    def observation_space(self, agent: str) -> spaces.Box:
+        return self.members[0].observation_space(agent)
+
+    def action_space(self, agent: str) -> spaces.Box:
+        return self.members[0].action_space(agent)
+
+    @property
+    def unwrapped(self):
+        return self.current.par
+
+    def state(self) -> np.ndarray:
+        return self.current.state()
+
+    def reset(self, seed: int | None = None, options: dict | None = None):
+        if seed is not None:  # a stream apart from the members' episode-seed generators
+            self._rng = np.random.default_rng([int(seed), 1])
+        self.current = self.members[int(self._rng.integers(len(self.members)))]
+        return self.current.reset(seed=seed, options=options)
+
+    def step(self, actions: dict):
+        return self.current.step(actions)
+
+    def close(self) -> None:
+        for m in self.members:
+            m.close()
+
+    def get_seed_state(self) -> dict:
+        return {"mixture": self._rng.bit_generator.state, "members": [m.get_seed_state() for m in self.members]}
+
+    def set_seed_state(self, state: dict) -> None:
+        self._rng.bit_generator.state = state["mixture"]
+        for m, st in zip(self.members, state["members"]):
+            m.set_seed_state(st)
+
+
 def make_multiagent_vec_env(spec: dict[str, Any], run: dict[str, Any], seed: int, n_envs: int, vec: str):
     """SB3 VecEnv with one entry per follower of ``n_envs`` formations (parameter sharing)."""
     import supersuit as ss
@@ -168,8 +224,11 @@ def make_multiagent_vec_env(spec: dict[str, Any], run: dict[str, Any], seed: int
 
     spec.setdefault("scale", list(USV_SCALE))
     spec.setdefault("agent_period", 1)
-    scen = (run.get("train_scenarios") or [None])[0]
-    par = make_residual_parallel(spec, run, scen, training=True, seed=int(seed))
+    from train.runner import train_mixture
+
+    members = [make_residual_parallel(spec, r, scen, training=True, seed=int(seed) + k)
+               for k, (scen, r) in enumerate(train_mixture(run))]
+    par = members[0] if len(members) == 1 else ScenarioMixtureParallel(members, seed=int(seed))
     venv = ss.pettingzoo_env_to_vec_env_v1(par)
     num_cpus = 0 if vec == "dummy" else min(2, n_envs)
     venv = ss.concat_vec_envs_v1(venv, int(n_envs), num_cpus=num_cpus, base_class="stable_baselines3")
