@@ -203,20 +203,6 @@ def acceptance_failures(plant):
     return fails
 
 
-@pytest.mark.xfail(
-    reason="measured (shipped PPO residual, 213 k steps): IAE ratio residual/base 0.65-0.86 on all 9 case-1 "
-    "settings and 0.55-0.90 on case 2 at (ds, us) = (0,0), (1,0), (2,0), (2,1), (2,1.5), but 1.36 (0,1), 1.51 "
-    "(0,1.5), 0.975 (1,1), 1.21 (1,1.5); CI ratio <= 1.15 everywhere. Case 2 with large uncertainty and small "
-    "disturbance is not learned within the <= 30 min budget (6 configurations tried, see the report)",
-    strict=True,
-)
-def test_cartpole_residual_acceptance():
-    """Issue #6: >= 10 % lower IAE than the base on every paper scenario x setting, chattering
-    index at most 20 % higher (on the recorded evaluation, which the tests above reproduce)."""
-    fails = acceptance_failures("cartpole")
-    assert not fails, f"(scenario, ds, us, IAE ratio, CI ratio) failing: {fails}"
-
-
 def test_usv_residual_per_follower_equals_stacked_view():
     """The parameter-shared USV residual: per follower (agent=) on the PettingZoo env and on
     the stacked single-agent view (each follower's slice) give the same controls."""
@@ -242,11 +228,12 @@ def test_usv_residual_per_follower_equals_stacked_view():
         so, *_ = stacked_env.step(us)
 
 
+# Issue #6's acceptance per plant; the plants listed here do not meet it yet (strict xfail with
+# the measured numbers), the others must.
 ACCEPTANCE_XFAIL = {
-    "qtr": "measured (shipped PPO residual on qtr/lfntsm_eso, 579 k steps, seed 200000): ISE ratio residual/base "
-           "0.844-0.846 at qtr_step ds 2 (pass, 3 of 18), 0.905-0.910 at qtr_step ds 1, 0.965-0.968 on the 12 "
-           "qtr_step ds 0 / qtr_step_paper_scale settings (where the step transient is nearly all of the ISE); "
-           "CI ratio 0.966-1.010",
+    "cartpole": "measured (shipped PPO residual, 213 k steps): IAE ratio residual/base 0.65-0.86 on all 9 case-1 "
+                "settings and 0.55-0.90 on case 2 at (ds, us) = (0,0), (1,0), (2,0), (2,1), (2,1.5), but 1.36 (0,1), 1.51 "
+                "(0,1.5), 0.975 (1,1), 1.21 (1,1.5); CI ratio <= 1.15 everywhere",
     "hover": "measured (shipped PPO residual on hover/mstw, best model at 102 k steps, seed 200000): MQE ratio "
              "0.866-0.889 on hover_track at inertia 1.0/1.15 (pass, 6 of 45), 0.911 at 0.85; 0.999-1.006 on both "
              "stabilisation scenarios, 0.950-0.970 on hover_mass_manual, 1.104-1.220 on hover_motor_off; CI ratio "
@@ -257,7 +244,10 @@ ACCEPTANCE_XFAIL = {
 }
 
 
-@pytest.mark.parametrize("plant", [pytest.param(p, marks=pytest.mark.xfail(strict=True, reason=r)) for p, r in ACCEPTANCE_XFAIL.items()])
+@pytest.mark.parametrize("plant", [
+    pytest.param(p, marks=[pytest.mark.xfail(strict=True, reason=ACCEPTANCE_XFAIL[p])] if p in ACCEPTANCE_XFAIL else [])
+    for p in ("cartpole", "qtr", "hover", "usv")
+])
 def test_residual_acceptance(plant):
     """Issue #6 on the recorded held-out evaluation: >= 10 % better primary metric than the
     base SMC with a chattering index at most 20 % higher, at every grid setting."""

@@ -6,7 +6,9 @@ QTR ISE 0.40-0.61 of the base). So a run may start from a demonstration instead:
 
 1. the scripted expert drives the training vec env for ``steps`` vec-env steps (its actions are
    the residual actions, in [-1, 1]); the raw observations and the normalised rewards are kept;
-2. the policy mean is fitted to the expert's actions (MSE, ``epochs`` passes, Adam ``lr``) on the
+2. the policy mean is fitted to the expert's actions (``epochs`` passes, Adam ``lr``; the
+   squared error, or with ``loss: relative`` the squared error over ``a^2 + rel_eps^2``, so
+   that the tiny corrections of a near-perfect base are cloned as precisely as large ones) on the
    observations normalised with the VecNormalize statistics reached at the end of the
    collection, and the value net to the discounted returns of the collected rewards (so that
    PPO's first advantages are not those of an untrained critic);
@@ -42,6 +44,8 @@ DEFAULTS: dict[str, Any] = {
     "batch_size": 512,
     "value_epochs": 30,
     "log_std": None,  # None: keep the policy's log_std_init
+    "loss": "mse",  # "relative": (mean - a)^2 / (a^2 + rel_eps^2), as precise for small corrections as for large
+    "rel_eps": 0.02,
     "kd": 0.0,
     "yd": None,
     "rd": None,
@@ -158,12 +162,16 @@ def warm_start(model: Any, venv: Any, ws: dict[str, Any], scale, seed: int) -> d
              and n != "log_std"]
     critic = [p for n, p in pol.named_parameters() if n.startswith(("value_net", "mlp_extractor.value_net"))]
     opt = torch.optim.Adam(actor, lr=float(ws["lr"]))
+    if ws["loss"] not in ("mse", "relative"):
+        raise ConfigError(f"warm_start loss must be 'mse' or 'relative', got {ws['loss']!r}")
+    relative, eps2 = ws["loss"] == "relative", float(ws["rel_eps"]) ** 2
     bc_loss = float("nan")
     for _ in range(int(ws["epochs"])):
         perm = torch.randperm(len(X), generator=gen)
         for i in range(0, len(X), bs):
             b = perm[i:i + bs]
-            loss = ((pol.get_distribution(X[b]).distribution.mean - Y[b]) ** 2).mean()
+            sq = (pol.get_distribution(X[b]).distribution.mean - Y[b]) ** 2
+            loss = (sq / (Y[b] ** 2 + eps2)).mean() if relative else sq.mean()
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -184,11 +192,15 @@ def warm_start(model: Any, venv: Any, ws: dict[str, Any], scale, seed: int) -> d
         with torch.no_grad():
             pol.log_std.fill_(float(ws["log_std"]))
     with torch.no_grad():
-        fit = float(((pol.get_distribution(X).distribution.mean - Y) ** 2).mean())
+        err = (pol.get_distribution(X).distribution.mean - Y) ** 2
+        fit = float(err.mean())
+        small = Y.abs() < 0.05  # the corrections of a near-perfect base
+        fit_small = float(err[small].mean().sqrt()) if bool(small.any()) else None
     return {
         "expert": {k: v for k, v in ws.items() if k not in ("steps", "epochs", "lr", "batch_size", "value_epochs")},
         "steps": steps, "env_steps": steps * int(venv.num_envs), "epochs": int(ws["epochs"]),
-        "lr": float(ws["lr"]), "bc_mse": fit, "bc_last_batch_mse": bc_loss,
+        "lr": float(ws["lr"]), "bc_mse": fit, "bc_rmse_small_actions": fit_small,
+        "bc_last_batch_loss": bc_loss,
         "value_mse": None if np.isnan(v_loss) else v_loss,
         "expert_mean_step_reward": float(np.mean(R)), "wall_time_s": time.time() - t0,
     }

@@ -1,6 +1,6 @@
 abs_error_coef: 0.0
 abs_error_scale: 1.0
-action_coef: 0.1
+action_coef: 0.0
 batch_size: 256
 chatter_coef: 0.0
 clip_range: 0.2
@@ -16,11 +16,12 @@ eval_seeds:
 - 1000
 gae_lambda: 0.95
 gamma: 0.99
-learning_rate: 0.0001
+learning_rate: 3.0e-05
+max_wall_time_s: 1320
 n_envs: 8
 n_epochs: 10
-n_steps: 512
-n_timesteps: 578776
+n_steps: 256
+n_timesteps: 400000
 noise_std: 0.1
 noise_type: null
 normalize:
@@ -30,7 +31,7 @@ normalize:
 obs_indices: null
 policy: MlpPolicy
 policy_kwargs:
-  log_std_init: -2.5
+  log_std_init: -3.0
   net_arch:
   - 64
   - 64
@@ -49,3 +50,17 @@ train_variants:
   inertia_scale: random
 - disturbance_scale: random
   inertia_scale: 1.18
+warm_start:
+  epochs: 30
+  expert: pd
+  kp: 20.0
+  log_std: -3.0
+  r:
+  - 3
+  - 4
+  - 5
+  steps: 8000
+  y:
+  - 0
+  - 1
+  - 2
