@@ -29,6 +29,7 @@ def main(argv=None) -> int:
     ap.add_argument("--plant", required=True, choices=sorted(ACCEPTANCE_SETTINGS))
     ap.add_argument("--model", default="best_model.zip", help="model file inside the run folder")
     ap.add_argument("--workers", type=int, default=1)
+    ap.add_argument("--scenarios", nargs="*", help="only these paper scenarios of the grid (default: all)")
     args = ap.parse_args(argv)
     run = Path(args.run_dir)
     base = json.loads((run / "run.json").read_text())["spec"]["base"]
@@ -36,7 +37,9 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         dest = export_policy(run, Path(tmp) / f"{args.plant}_residual", model_file=args.model, plant=args.plant)
         factory = functools.partial(ResidualPolicy, folder=str(dest))
-        rows = grid_eval(args.plant, [factory, base], seeds=list(SHIPPED_EVAL_SEEDS), workers=args.workers)
+        settings = [st for st in ACCEPTANCE_SETTINGS[args.plant] if not args.scenarios or st["scenario"] in args.scenarios]
+        rows = grid_eval(args.plant, [factory, base], seeds=list(SHIPPED_EVAL_SEEDS), settings=settings,
+                         workers=args.workers)
     res = [r for r in rows if r["policy"] is factory]
     bas = [r for r in rows if r["policy"] == base]
     print(f"## {run} ({args.model}) against {base}, seed {SHIPPED_EVAL_SEEDS}")

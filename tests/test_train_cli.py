@@ -129,7 +129,9 @@ def test_cli_smoke_run_writes_loadable_run_folder(tmp_path):
     assert np.isfinite(fe["iae"]) and np.isfinite(fe["ci"]) and len(fe["episodes"]) == 2
     cfg = yaml.safe_load((out / "config.yml").read_text())
     assert cfg["n_steps"] == 512 and cfg["n_timesteps"] == 2048
-    assert json.loads((out / "evaluations.json").read_text())
+    evals = json.loads((out / "evaluations.json").read_text())
+    # the starting policy is evaluated too (a warm start may be the best model), then every 1024 steps
+    assert [e["timesteps"] for e in evals][:2] == [0, 1024] and all(np.isfinite(e["return"]) for e in evals)
     from stable_baselines3 import PPO
 
     model = PPO.load(out / "model.zip", device="cpu")

@@ -469,6 +469,9 @@ def make_eval_callback(run_dir: Path, evaluator: Evaluator, every: int, stopper:
 
         def _on_training_start(self) -> None:
             self.last = self.num_timesteps
+            if every and self.num_timesteps == 0 and not self.history:
+                # the starting point (e.g. a warm start) is a candidate for best_model too
+                self._evaluate()
 
         def _on_step(self) -> bool:
             return True
@@ -477,6 +480,9 @@ def make_eval_callback(run_dir: Path, evaluator: Evaluator, every: int, stopper:
             if not every or self.num_timesteps - self.last < every or stopper.requested:
                 return
             self.last = self.num_timesteps
+            self._evaluate()
+
+        def _evaluate(self) -> None:
             res = evaluator(self.model)
             rec = {k: v for k, v in res.items() if k != "episodes"}
             rec["timesteps"] = int(self.num_timesteps)

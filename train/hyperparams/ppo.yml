@@ -128,6 +128,8 @@ smc_gym/QTRAttitudeResidual-v0:
 # scripts/residual_bounds.py (kp 2 N m/rad, kd 0.2 N m s/rad on the measured rates: MQE
 # 0.17-0.84 of the base on the whole grid), then low-learning-rate PPO with small noise over
 # the paper scenarios (inertia_scale ~ U[0.85, 1.15], disturbance_scale ~ U[0, 2] per episode).
+# The fit is relative (loss: relative): cloned with a plain squared error, the tiny corrections
+# on hover_track/hover_motor_off (~0.007 of the scale) came out ~4x the base's MQE there.
 smc_gym/QuanserHover3DOFResidual-v0:
   max_wall_time_s: 1320  # <= 22 min of training on this machine (issue: <= 30 min)
   n_timesteps: !!float 4e5
@@ -139,7 +141,7 @@ smc_gym/QuanserHover3DOFResidual-v0:
   eval_env_kwargs: {inertia_scale: random, disturbance_scale: random}
   eval_episodes: 5
   warm_start: {expert: pd, y: [0, 1, 2], r: [6, 7, 8], yd: [3, 4, 5], rd: [9, 10, 11], kp: 2.0, kd: 0.2,
-               steps: 8000, epochs: 30, log_std: -3.0}
+               steps: 8000, epochs: 30, log_std: -3.0, loss: relative, rel_eps: 0.02}
   chatter_coef: 0.0
   action_coef: 0.0
   n_steps: 256
