@@ -231,9 +231,6 @@ def test_usv_residual_per_follower_equals_stacked_view():
 # Issue #6's acceptance per plant; the plants listed here do not meet it yet (strict xfail with
 # the measured numbers), the others must.
 ACCEPTANCE_XFAIL = {
-    "cartpole": "measured (shipped PPO residual, 213 k steps): IAE ratio residual/base 0.65-0.86 on all 9 case-1 "
-                "settings and 0.55-0.90 on case 2 at (ds, us) = (0,0), (1,0), (2,0), (2,1), (2,1.5), but 1.36 (0,1), 1.51 "
-                "(0,1.5), 0.975 (1,1), 1.21 (1,1.5); CI ratio <= 1.15 everywhere",
     "hover": "measured (shipped PPO residual on hover/mstw, best model at 102 k steps, seed 200000): MQE ratio "
              "0.866-0.889 on hover_track at inertia 1.0/1.15 (pass, 6 of 45), 0.911 at 0.85; 0.999-1.006 on both "
              "stabilisation scenarios, 0.950-0.970 on hover_mass_manual, 1.104-1.220 on hover_motor_off; CI ratio "

@@ -1,6 +1,6 @@
 abs_error_coef: 1.0
 abs_error_scale: 0.1
-action_coef: 0.3
+action_coef: 0.0
 batch_size: 256
 chatter_coef: 0.0
 clip_range: 0.2
@@ -16,7 +16,8 @@ eval_seeds:
 - 1000
 gae_lambda: 0.95
 gamma: 0.99
-learning_rate: 0.0003
+learning_rate: 3.0e-05
+max_wall_time_s: null
 n_envs: 4
 n_epochs: 10
 n_steps: 1024
@@ -33,7 +34,7 @@ obs_indices:
 - 7
 policy: MlpPolicy
 policy_kwargs:
-  log_std_init: -1.0
+  log_std_init: -3.0
   net_arch:
   - 64
   - 64
@@ -45,3 +46,14 @@ train_scenarios:
 train_seed_range:
 - 0
 - 900
+train_variants: null
+warm_start:
+  epochs: 30
+  expert: pd
+  kp: 30.0
+  log_std: -3.0
+  r:
+  - 2
+  steps: 8000
+  y:
+  - 0
