@@ -312,3 +312,27 @@ def test_usv_training_mixture_draws_every_scenario_and_restores_its_seed_state()
     o, r, d, _ = venv.step(np.zeros((2, 3), np.float32))
     assert np.all(np.isfinite(o)) and np.all(np.isfinite(r))
     venv.close()
+
+
+def test_base_action_in_obs_run_key_reaches_both_training_paths():
+    """``base_action_in_obs: false`` drops u_base / action_high from the agent's observation, in
+    the single-agent residual training env and in the parameter-shared USV one."""
+    spec = runner.resolve_env(RID, None)
+    run, _ = split_config(resolve_config(RID, "ppo"))
+    run["obs_indices"] = None
+    with_b = runner.make_single_env(spec, None, run, training=True)
+    without = runner.make_single_env(spec, None, dict(run, base_action_in_obs=False), training=True)
+    plain = gym.make("smc_gym/CartPole-v0")
+    assert with_b.observation_space.shape[0] == plain.observation_space.shape[0] + 1
+    assert without.observation_space.shape == plain.observation_space.shape
+    pytest.importorskip("supersuit")
+    from smc_gym.envs import usv_formation_v0
+    from train import multiagent
+
+    uspec = {"kind": "multiagent", "env_id": "usv_formation_v0", "base": "usv/asofntsmc"}
+    n = usv_formation_v0.parallel_env().observation_space("usv_1").shape[0]
+    for flag, dim in ((True, n + 3), (False, n)):
+        par = multiagent.make_residual_parallel(uspec, {"base_action_in_obs": flag}, "usv_paper_ex1", training=False)
+        assert par.observation_space("usv_1").shape == (dim,)
+        obs, _ = par.reset(seed=0)
+        assert obs["usv_1"].shape == (dim,)

@@ -14,7 +14,8 @@ constructor keywords:
   rescaled to the physical Box), ``termination_penalty``, ``action_coef`` (``coef dt mean(a^2)``), ``train_variants`` (env-kwarg overrides crossed with
   ``train_scenarios``), ``max_wall_time_s`` (training ends, as done, past this
   wall time), ``warm_start`` (behaviour cloning of a scripted expert before PPO,
-  :mod:`train.warmstart`), ``train_seed_range``, ``noise_type``/``noise_std`` (TD3);
+  :mod:`train.warmstart`), ``base_action_in_obs`` (residual runs: append the normalised base
+  action to the agent's observation, default true), ``train_seed_range``, ``noise_type``/``noise_std`` (TD3);
 * everything else goes to the SB3 algorithm (``learning_rate``, ``n_steps``, ``gamma``, ...);
   ``policy_kwargs`` is a plain mapping (``net_arch``, ``activation_fn`` as a name such as
   ``"tanh"``, ``log_std_init``), never a string to evaluate (the zoo evaluates strings; we
@@ -63,6 +64,7 @@ RUN_KEYS = frozenset(
         "train_variants",
         "max_wall_time_s",
         "warm_start",
+        "base_action_in_obs",
     }
 )
 
@@ -91,6 +93,7 @@ RUN_DEFAULTS: dict[str, Any] = {
     "max_wall_time_s": None,  # stop training (status done) once the run's wall time exceeds this (s)
     "action_coef": 0.0,  # training reward - coef * dt * mean(a^2) (agent action in [-1, 1])
     "warm_start": None,  # behaviour cloning of a scripted expert before PPO (train/warmstart.py)
+    "base_action_in_obs": True,  # residual runs: the agent also sees u_base / action_high
 }
 
 

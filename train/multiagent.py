@@ -158,6 +158,7 @@ def make_residual_parallel(spec: dict[str, Any], run: dict[str, Any], scenario: 
         seed_range=tuple(run.get("train_seed_range") or (0, 900)) if training else None, seed=seed,
         chatter_coef=float(run.get("chatter_coef") or 0.0) if training else 0.0,
         action_coef=float(run.get("action_coef") or 0.0) if training else 0.0,
+        base_action_in_obs=bool(run.get("base_action_in_obs", True)),
     )
 
 

@@ -279,7 +279,7 @@ def make_single_env(spec: dict[str, Any], scenario: str | None, run: dict[str, A
     if scenario is not None:
         kw["scenario"] = scenario
     if spec["kind"] == "residual":
-        env = gym.make(spec["env_id"], base=spec["base"], **kw)
+        env = gym.make(spec["env_id"], base=spec["base"], base_action_in_obs=bool(run.get("base_action_in_obs", True)), **kw)
     else:
         env = gym.make(spec["env_id"], **kw)
         if run.get("rescale_action", True) and isinstance(env.action_space, gym.spaces.Box):
@@ -828,7 +828,7 @@ def export_policy(run_dir: str | Path, dest: str | Path, model_file: str = "mode
     }
     if spec["kind"] != "rl":
         desc["residual"] = {"base": spec["base"], "scale": spec.get("scale"), "agent_period": spec.get("agent_period", 1),
-                            "base_action_in_obs": True}
+                            "base_action_in_obs": bool(cfg.get("base_action_in_obs", True))}
         if spec["kind"] == "multiagent":
             desc["residual"].update({k: spec[k] for k in ("scale", "agent_period") if k in spec})
         desc["env_id"] = smc_gym.RESIDUAL_ENVS[spec["env_id"]][0] if spec["env_id"] in smc_gym.RESIDUAL_ENVS else spec["env_id"]
