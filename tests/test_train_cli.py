@@ -336,3 +336,15 @@ def test_base_action_in_obs_run_key_reaches_both_training_paths():
         assert par.observation_space("usv_1").shape == (dim,)
         obs, _ = par.reset(seed=0)
         assert obs["usv_1"].shape == (dim,)
+
+
+def test_selection_score_by_return_or_log_iae():
+    """best_model.zip follows select_by: the mean return, or minus the mean log IAE, which
+    weighs a 9x regression on a tiny-error episode above a 12 % gain on a large one."""
+    a = {"return": -3.92, "mean_log_iae": float(np.mean(np.log([12.6, 0.0017])))}  # start
+    b = {"return": -3.90, "mean_log_iae": float(np.mean(np.log([11.1, 0.0135])))}  # after PPO
+    assert runner.selection_score(b) > runner.selection_score(a)
+    assert runner.selection_score(a, "log_iae") > runner.selection_score(b, "log_iae")
+    assert runner.selection_score({"return": 0.0}, "log_iae") == -np.inf  # older records
+    with pytest.raises(ConfigError, match="select_by"):
+        runner.selection_score(a, "median")

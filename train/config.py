@@ -65,6 +65,7 @@ RUN_KEYS = frozenset(
         "max_wall_time_s",
         "warm_start",
         "base_action_in_obs",
+        "select_by",
     }
 )
 
@@ -94,6 +95,7 @@ RUN_DEFAULTS: dict[str, Any] = {
     "action_coef": 0.0,  # training reward - coef * dt * mean(a^2) (agent action in [-1, 1])
     "warm_start": None,  # behaviour cloning of a scripted expert before PPO (train/warmstart.py)
     "base_action_in_obs": True,  # residual runs: the agent also sees u_base / action_high
+    "select_by": "return",  # best_model.zip by mean evaluation return, or "log_iae" (mean log IAE, lower wins)
 }
 
 

@@ -9,7 +9,8 @@ Protocol (documented for the leaderboard, whose held-out seeds are >= 1000):
 * evaluation during training runs the deterministic policy on a FIXED list of
   (scenario, seed) pairs: ``eval_episodes`` seeds from ``eval_seeds`` = range(900, 1000),
   cycled over the ``eval_scenarios`` (default: the training scenarios), the same list at every
-  evaluation; the best model by mean evaluation return is kept as ``best_model.zip``.
+  evaluation; the best model by mean evaluation return (run key ``select_by: log_iae``: by
+  the mean log IAE of the evaluation episodes) is kept as ``best_model.zip``.
 
 Run folder::
 
@@ -17,7 +18,7 @@ Run folder::
     <run>/run.json        command line, args, seeds, versions, git commit, wall time,
                           timesteps, status, final evaluation metrics, resume records
     <run>/model.zip       the final model (SB3)
-    <run>/best_model.zip  the best model by evaluation return
+    <run>/best_model.zip  the best model by evaluation return (or select_by)
     <run>/evaluations.json  every periodic evaluation
     <run>/checkpoints/    periodic + on-signal checkpoints (train.checkpoint)
     <run>/tb/             TensorBoard logs, only when tensorboard is importable
@@ -410,6 +411,9 @@ class Evaluator:
             rows.append(m)
         out = {k: float(np.mean([r[k] for r in rows])) for k in ("return", "iae", "ci")}
         out["return_std"] = float(np.std([r["return"] for r in rows]))
+        # every episode's relative change counts alike (a 0.002 deg^2 track next to a 12 deg^2
+        # recovery): the selection score of select_by: log_iae
+        out["mean_log_iae"] = float(np.mean([np.log(max(float(r["iae"]), 1e-300)) for r in rows]))
         out["episodes"] = rows
         return out
 
@@ -456,8 +460,23 @@ def make_wall_limit_callback(limit_s: float | None, elapsed: Callable[[], float]
     return _WallLimit()
 
 
-def make_eval_callback(run_dir: Path, evaluator: Evaluator, every: int, stopper: ck.GracefulExit):
+SELECT_BY = ("return", "log_iae")
+
+
+def selection_score(rec: dict[str, Any], select_by: str = "return") -> float:
+    """Higher is better: the mean evaluation return, or (``log_iae``) minus the mean log IAE."""
+    if select_by == "return":
+        return float(rec["return"])
+    if select_by == "log_iae":
+        return -float(rec["mean_log_iae"]) if "mean_log_iae" in rec else -np.inf
+    raise ConfigError(f"select_by must be one of {list(SELECT_BY)}, got {select_by!r}")
+
+
+def make_eval_callback(run_dir: Path, evaluator: Evaluator, every: int, stopper: ck.GracefulExit,
+                       select_by: str = "return"):
     from stable_baselines3.common.callbacks import BaseCallback
+
+    selection_score({"return": 0.0, "mean_log_iae": 0.0}, select_by)  # fail early on a bad name
 
     class _Eval(BaseCallback):
         def __init__(self) -> None:
@@ -465,7 +484,7 @@ def make_eval_callback(run_dir: Path, evaluator: Evaluator, every: int, stopper:
             self.last = 0
             path = run_dir / "evaluations.json"
             self.history = json.loads(path.read_text()) if path.exists() else []
-            self.best = max((h["return"] for h in self.history), default=-np.inf)
+            self.best = max((selection_score(h, select_by) for h in self.history), default=-np.inf)
 
         def _on_training_start(self) -> None:
             self.last = self.num_timesteps
@@ -491,8 +510,9 @@ def make_eval_callback(run_dir: Path, evaluator: Evaluator, every: int, stopper:
             self.logger.record("eval/mean_return", rec["return"])
             self.logger.record("eval/mean_iae", rec["iae"])
             self.logger.record("eval/mean_ci", rec["ci"])
-            if rec["return"] > self.best:
-                self.best = rec["return"]
+            score = selection_score(rec, select_by)
+            if score > self.best:
+                self.best = score
                 # the observation statistics the best model was evaluated (and trained) with:
                 # written first, so a best_model.zip never pairs with older statistics
                 save_vecnormalize(self.model, run_dir / BEST_VECNORMALIZE)
@@ -736,7 +756,8 @@ def _run_segment(run_dir: Path, meta: dict[str, Any], cfg: dict[str, Any], args:
         wall_cb = make_wall_limit_callback(run.get("max_wall_time_s"), lambda: extra()["wall_time_s"])
         cbs = CallbackList([
             ck.make_callbacks(run_dir, int(args.get("checkpoint_freq") or 0), stopper, extra),
-            make_eval_callback(run_dir, evaluator, int(args.get("eval_freq") or 0), stopper),
+            make_eval_callback(run_dir, evaluator, int(args.get("eval_freq") or 0), stopper,
+                               select_by=str(run.get("select_by") or "return")),
             wall_cb,
         ])
         remaining = target - int(model.num_timesteps)

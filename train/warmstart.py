@@ -12,11 +12,15 @@ QTR ISE 0.40-0.61 of the base). So a run may start from a demonstration instead:
    observations normalised with the VecNormalize statistics reached at the end of the
    collection, and the value net to the discounted returns of the collected rewards (so that
    PPO's first advantages are not those of an untrained critic);
-3. the policy's log std is set to ``log_std`` (small: PPO explores around the demonstration).
+3. with ``dagger_rounds: k`` (DAgger, Ross et al. 2011), k times: the fitted policy's mean
+   drives the venv for ``dagger_steps`` steps, the expert labels the states it visits, and the
+   policy is refitted (``dagger_epochs`` passes) on all labelled data so far, so that the clone
+   also knows what the expert does where the clone's own errors lead it;
+4. the policy's log std is set to ``log_std`` (small: PPO explores around the demonstration).
 
 PPO then fine-tunes as usual. The expert sees only the agent's observation (plus the residual
 scale of the env id), as any policy. The collection steps are env interactions: they are
-recorded in ``run.json`` (``warm_start.env_steps``) apart from the PPO timesteps.
+recorded in ``run.json`` (``warm_start.env_steps``, DAgger's included) apart from the PPO timesteps.
 
 Experts (``warm_start.expert``):
 
@@ -49,6 +53,9 @@ DEFAULTS: dict[str, Any] = {
     "kd": 0.0,
     "yd": None,
     "rd": None,
+    "dagger_rounds": 0,
+    "dagger_steps": None,  # None: steps
+    "dagger_epochs": None,  # None: epochs
 }
 
 
@@ -165,17 +172,40 @@ def warm_start(model: Any, venv: Any, ws: dict[str, Any], scale, seed: int) -> d
     if ws["loss"] not in ("mse", "relative"):
         raise ConfigError(f"warm_start loss must be 'mse' or 'relative', got {ws['loss']!r}")
     relative, eps2 = ws["loss"] == "relative", float(ws["rel_eps"]) ** 2
-    bc_loss = float("nan")
-    for _ in range(int(ws["epochs"])):
-        perm = torch.randperm(len(X), generator=gen)
-        for i in range(0, len(X), bs):
-            b = perm[i:i + bs]
-            sq = (pol.get_distribution(X[b]).distribution.mean - Y[b]) ** 2
-            loss = (sq / (Y[b] ** 2 + eps2)).mean() if relative else sq.mean()
-            opt.zero_grad()
-            loss.backward()
-            opt.step()
-        bc_loss = float(loss.detach())
+
+    def fit(X: Any, Y: Any, epochs: int) -> float:
+        last = float("nan")
+        for _ in range(epochs):
+            perm = torch.randperm(len(X), generator=gen)
+            for i in range(0, len(X), bs):
+                b = perm[i:i + bs]
+                sq = (pol.get_distribution(X[b]).distribution.mean - Y[b]) ** 2
+                loss = (sq / (Y[b] ** 2 + eps2)).mean() if relative else sq.mean()
+                opt.zero_grad()
+                loss.backward()
+                opt.step()
+            last = float(loss.detach())
+        return last
+
+    bc_loss = fit(X, Y, int(ws["epochs"]))
+    rounds, d_steps = int(ws["dagger_rounds"]), int(ws["dagger_steps"] or steps)
+    raw_d, act_d = [raw_all], [np.concatenate(A)]
+    for _ in range(rounds):
+        obs = venv.reset()
+        raw = norm.get_original_obs() if norm is not None else obs
+        for _ in range(d_steps):
+            raw_d.append(np.asarray(raw, dtype=np.float64).copy())
+            act_d.append(expert(raw).astype(np.float32))
+            with torch.no_grad():
+                a = pol.get_distribution(torch.as_tensor(obs, dtype=torch.float32)).distribution.mean.numpy()
+            obs, _, _, _ = venv.step(np.clip(a, -1.0, 1.0).astype(np.float32))
+            raw = norm.get_original_obs() if norm is not None else obs
+        r_all = np.concatenate(raw_d)
+        X = torch.as_tensor(norm.normalize_obs(r_all) if norm is not None else r_all, dtype=torch.float32)
+        Y = torch.as_tensor(np.concatenate(act_d), dtype=torch.float32)
+        bc_loss = fit(X, Y, int(ws["dagger_epochs"] or ws["epochs"]))
+    if rounds and norm is not None:  # the critic's inputs under the statistics reached by now
+        Xv = torch.as_tensor(norm.normalize_obs(raw_all[:n_val]), dtype=torch.float32)
     v_loss = float("nan")
     if n_val > 0 and int(ws["value_epochs"]) > 0 and critic:
         vopt = torch.optim.Adam(critic, lr=float(ws["lr"]))
@@ -193,13 +223,15 @@ def warm_start(model: Any, venv: Any, ws: dict[str, Any], scale, seed: int) -> d
             pol.log_std.fill_(float(ws["log_std"]))
     with torch.no_grad():
         err = (pol.get_distribution(X).distribution.mean - Y) ** 2
-        fit = float(err.mean())
+        fit_all = float(err.mean())
         small = Y.abs() < 0.05  # the corrections of a near-perfect base
         fit_small = float(err[small].mean().sqrt()) if bool(small.any()) else None
     return {
-        "expert": {k: v for k, v in ws.items() if k not in ("steps", "epochs", "lr", "batch_size", "value_epochs")},
-        "steps": steps, "env_steps": steps * int(venv.num_envs), "epochs": int(ws["epochs"]),
-        "lr": float(ws["lr"]), "bc_mse": fit, "bc_rmse_small_actions": fit_small,
+        "expert": {k: v for k, v in ws.items() if k not in ("steps", "epochs", "lr", "batch_size", "value_epochs",
+                                                             "dagger_rounds", "dagger_steps", "dagger_epochs")},
+        "steps": steps, "env_steps": (steps + rounds * d_steps) * int(venv.num_envs), "epochs": int(ws["epochs"]),
+        "lr": float(ws["lr"]), "bc_mse": fit_all, "bc_rmse_small_actions": fit_small,
+        "dagger_rounds": rounds, "dagger_env_steps": rounds * d_steps * int(venv.num_envs),
         "bc_last_batch_loss": bc_loss,
         "value_mse": None if np.isnan(v_loss) else v_loss,
         "expert_mean_step_reward": float(np.mean(R)), "wall_time_s": time.time() - t0,

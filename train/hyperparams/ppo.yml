@@ -130,8 +130,12 @@ smc_gym/QTRAttitudeResidual-v0:
 # the paper scenarios (inertia_scale ~ U[0.85, 1.15], disturbance_scale ~ U[0, 2] per episode).
 # The fit is relative (loss: relative): cloned with a plain squared error, the tiny corrections
 # on hover_track/hover_motor_off (~0.007 of the scale) came out ~4x the base's MQE there.
+# The best model is picked by the mean log IAE of the evaluation episodes (select_by: log_iae):
+# the mean return is ~all hover_stab (MQE ~12 deg^2) and picked a PPO model at 201 k steps
+# whose hover_track/motor_off MQE had grown to 6-9x the base (0.0016 -> 0.013 deg^2).
 smc_gym/QuanserHover3DOFResidual-v0:
   max_wall_time_s: 1320  # <= 22 min of training on this machine (issue: <= 30 min)
+  select_by: log_iae
   n_timesteps: !!float 4e5
   n_envs: 8
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0}
