@@ -228,14 +228,23 @@ smc_gym/USVFormationResidual-v0:
 # usv_train (perturbed initial states) and the three paper scenarios (the formation offsets of
 # usv_paper_ex1_pos are seen nowhere else: cloned on usv_train alone, the warm start left its
 # IAE_z at 0.98-0.99 of the base), disturbance_scale ~ U[0, 2] per episode;
-# normalised observations (positions in m, speeds, the base's torques), periodic evaluation
+# normalised observations (positions in m, speeds), periodic evaluation
 # on the paper scenario and usv_train. PPO from a zero residual reached IAE_z 0.97-1.03 of
 # the base in 22 min; so the run starts from a behaviour-cloned saturated PD correction on the
 # observed formation error (scripts/usv_residual_bound.py: kp 1e4, kd -3000/-3000/-1000, i.e.
 # close to -scale sign(R^T z(t - 0.3 s)); IAE_z 0.79-0.87 of the base, CI 0.80-0.94 on the 9
 # acceptance settings), then low-learning-rate PPO with small noise and no action penalty.
+# Measured on the acceptance grid (scripts/check_acceptance.py, the warm start alone): cloned
+# with the base's torques in the agent's observation, the clone copied their chattering (CI
+# 1.09-1.42x the base at disturbance factor 1), so the agent does not see them
+# (base_action_in_obs: false; CI 0.91-1.06x); the plain clone then missed the 10 % at factor 2
+# (IAE_z 0.90-0.91: its own errors lead it where the expert's data is thin), so two DAgger rounds
+# relabel the states the clone visits (9/9, IAE_z 0.79-0.90). Model selection by the mean log
+# IAE_z of the evaluation episodes.
 usv_formation_v0:
   max_wall_time_s: 1320  # <= 22 min of training on this machine (issue: <= 30 min)
+  base_action_in_obs: false
+  select_by: log_iae
   n_timesteps: !!float 6e5
   n_envs: 4
   normalize: {norm_obs: true, norm_reward: true, clip_obs: 10.0}
@@ -244,7 +253,7 @@ usv_formation_v0:
   eval_scenarios: [usv_paper_ex1, usv_train, usv_paper_ex1_pos, usv_paper_ex1_alt4]
   eval_episodes: 8
   warm_start: {expert: usv_pd, kp: [10000.0, 10000.0, 10000.0], kd: [-3000.0, -3000.0, -1000.0],
-               steps: 12000, epochs: 60, log_std: -3.0}
+               steps: 12000, epochs: 60, log_std: -3.0, dagger_rounds: 2, dagger_steps: 6000, dagger_epochs: 30}
   action_coef: 0.0
   n_steps: 512
   batch_size: 256
