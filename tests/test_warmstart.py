@@ -102,3 +102,44 @@ def test_cli_warm_start_fits_the_expert_and_is_recorded(tmp_path):
     assert ck, "a checkpoint right after the warm start"
     m0 = PPO.load(ck[0] / "model.zip", device="cpu")
     np.testing.assert_allclose(m0.policy.log_std.detach().numpy(), -3.0)
+
+
+def _clone_gap_on_own_states(rounds: int) -> tuple[float, dict]:
+    """Warm-start a small PPO on the cart-pole residual (P expert on the angle error), then
+    roll the clone's mean out and measure its squared distance to the expert on the states the
+    clone itself visits."""
+    import gymnasium as gym
+    import torch
+    from stable_baselines3 import PPO
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    torch.manual_seed(0)
+    rid = "smc_gym/CartPoleResidual-v0"
+    venv = DummyVecEnv([lambda k=k: gym.make(rid, scenario="cartpole_paper_case2_train") for k in range(2)])
+    venv.seed(3)
+    model = PPO("MlpPolicy", venv, n_steps=64, batch_size=64, seed=0, device="cpu",
+                policy_kwargs={"net_arch": [16, 16]})
+    ws = {"expert": "pd", "y": [0], "r": [2], "kp": 30.0, "steps": 150, "epochs": 15,
+          "dagger_rounds": rounds, "dagger_steps": 150, "dagger_epochs": 15}
+    rec = warmstart.warm_start(model, venv, ws, scale=(5.0,), seed=0)
+    env = gym.make(rid, scenario="cartpole_paper_case2_train")
+    gaps = []
+    for seed in (11, 12):
+        obs, _ = env.reset(seed=seed)
+        for _ in range(300):
+            a, _ = model.predict(obs, deterministic=True)
+            gaps.append(float(np.sum((a - warmstart.pd_action(obs, [0], [2], 30.0, (5.0,))[0]) ** 2)))
+            obs, _, term, trunc, _ = env.step(a)
+            if term or trunc:
+                break
+    return float(np.mean(gaps)), rec
+
+
+def test_dagger_rounds_relabel_the_clones_own_states():
+    """DAgger: the expert labels the states the clone visits; the record counts those steps,
+    and the clone is closer to the expert on its own trajectories than plain cloning left it."""
+    plain, rec0 = _clone_gap_on_own_states(0)
+    dagger, rec2 = _clone_gap_on_own_states(2)
+    assert rec0["env_steps"] == 300 and rec0["dagger_env_steps"] == 0
+    assert rec2["env_steps"] == 300 + 2 * 150 * 2 and rec2["dagger_rounds"] == 2
+    assert dagger < plain, (dagger, plain)  # measured 0.31 against 0.72
