@@ -35,7 +35,7 @@ def _key(r):
 
 
 def main() -> int:
-    print("| env | policy | training steps (PPO + expert) | wall time | mean primary | mean CI | primary ratio | CI ratio | rows passing |")
+    print("| env | policy | training steps (PPO + expert; shipped model at) | wall time | mean primary | mean CI | primary ratio | CI ratio | rows passing |")
     print("| --- | --- | ---: | ---: | ---: | ---: | ---: | ---: | --- |")
     for plant in PLANTS:
         rec, run = _load(plant, "residual")
@@ -57,6 +57,10 @@ def main() -> int:
             ok = int(np.sum((pr <= 0.9) & (cr <= 1.2)))
             ws = m2.get("warm_start") or {}
             steps = f"{m2['timesteps'] / 1e3:.0f} k" + (f" + {ws['env_steps'] / 1e3:.0f} k" if ws else "")
+            pj = TRAINED_DIR / f"{plant}_{kind}" / "policy.json"
+            sel = json.loads(pj.read_text()).get("model_timesteps") if pj.exists() else None
+            if sel is not None:
+                steps += f" (model at {sel / 1e3:.0f} k)"
             print(f"| | `{plant}/{kind}` | {steps} | {m2['wall_time_s'] / 60:.1f} min | "
                   f"{np.mean([rows[k]['primary'] for k in shared if k in rows]):.4g} | "
                   f"{np.mean([rows[k]['ci'] for k in shared if k in rows]):.4g} | "

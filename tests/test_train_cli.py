@@ -201,8 +201,8 @@ def test_action_penalty_pulls_residual_to_zero():
 
 def test_best_model_exported_with_the_statistics_saved_with_it(tmp_path):
     """best_model.zip pairs with vecnormalize_best.pkl (saved at the new best), never with the
-    run's final vecnormalize.pkl: one evaluation at 1024 steps (the first is always a new best),
-    then 512 more training steps that keep updating the running statistics."""
+    run's final vecnormalize.pkl: evaluations at 0 and 1024 steps, then 512 more training steps
+    that keep updating the running statistics."""
     import pickle
 
     out = tmp_path / "run"
@@ -222,7 +222,11 @@ def test_best_model_exported_with_the_statistics_saved_with_it(tmp_path):
     np.testing.assert_array_equal(d_best["obs_norm"]["var"], best.obs_rms.var)
     np.testing.assert_array_equal(d_final["obs_norm"]["mean"], final.obs_rms.mean)
     assert d_best["obs_norm_file"] == runner.BEST_VECNORMALIZE
-    assert d_best["model_timesteps"] == 1024 and d_final["model_timesteps"] == d_final["timesteps"] >= 1536
+    hist = json.loads((out / "evaluations.json").read_text())
+    assert [h["timesteps"] for h in hist] == [0, 1024]  # the starting policy is a candidate too
+    # the count saved inside the model: the best evaluation's (by return, the default select_by)
+    assert d_best["model_timesteps"] == max(hist, key=lambda h: h["return"])["timesteps"]
+    assert d_final["model_timesteps"] == d_final["timesteps"] >= 1536
     # a normalised best model without its statistics is refused, not silently paired
     (out / runner.BEST_VECNORMALIZE).unlink()
     with pytest.raises(ConfigError, match="vecnormalize_best.pkl"):

@@ -797,17 +797,6 @@ def _run_segment(run_dir: Path, meta: dict[str, Any], cfg: dict[str, Any], args:
 
 
 # ------------------------------------------------------------------------------ shipping
-def _model_timesteps(run_dir: Path, model_file: str, meta: dict[str, Any]) -> int:
-    """Training timesteps of ``model_file``: the run's total, or for best_model.zip those of
-    the periodic evaluation with the best return (when it was saved)."""
-    path = run_dir / "evaluations.json"
-    if Path(model_file).name == "best_model.zip" and path.exists():
-        hist = json.loads(path.read_text())
-        if hist:
-            return int(max(hist, key=lambda h: h["return"])["timesteps"])
-    return int(meta.get("timesteps", 0))
-
-
 def export_policy(run_dir: str | Path, dest: str | Path, model_file: str = "model.zip", plant: str | None = None) -> Path:
     """Write a shipped-policy folder (see :mod:`agents.learned`) from a finished run.
 
@@ -845,7 +834,8 @@ def export_policy(run_dir: str | Path, dest: str | Path, model_file: str = "mode
         "source_run": run_dir.name,
         "model_file": model_file,
         "timesteps": int(meta.get("timesteps", 0)),
-        "model_timesteps": _model_timesteps(run_dir, model_file, meta),
+        # the model's own count when it was saved (a best_model.zip may be the warm start: 0)
+        "model_timesteps": int(model.num_timesteps),
     }
     if spec["kind"] != "rl":
         desc["residual"] = {"base": spec["base"], "scale": spec.get("scale"), "agent_period": spec.get("agent_period", 1),
