@@ -231,11 +231,6 @@ def test_usv_residual_per_follower_equals_stacked_view():
 # Issue #6's acceptance per plant; the plants listed here do not meet it yet (strict xfail with
 # the measured numbers), the others must.
 ACCEPTANCE_XFAIL = {
-    "hover": "measured (shipped PPO residual on hover/mstw, best model at 102 k steps, seed 200000): MQE ratio "
-             "0.866-0.889 on hover_track at inertia 1.0/1.15 (pass, 6 of 45), 0.911 at 0.85; 0.999-1.006 on both "
-             "stabilisation scenarios, 0.950-0.970 on hover_mass_manual, 1.104-1.220 on hover_motor_off; CI ratio "
-             "0.955-1.020. (disturbance_scale only scales pushes/gext_bias, so ds does not change the stab/track/"
-             "motor-off rows)",
     "usv": "measured (shipped parameter-shared PPO residual on usv/asofntsmc, best model at 909 k steps, seed "
            "200000): IAE_z ratio 0.971-1.032 (worst usv_paper_ex1_alt4 ds 0), CI ratio 1.045-1.120; 0 of 9 pass",
 }

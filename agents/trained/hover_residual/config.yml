@@ -1,6 +1,7 @@
 abs_error_coef: 0.0
 abs_error_scale: 1.0
-action_coef: 1.0
+action_coef: 0.0
+base_action_in_obs: true
 batch_size: 256
 chatter_coef: 0.0
 clip_range: 0.2
@@ -21,11 +22,12 @@ eval_seeds:
 - 1000
 gae_lambda: 0.95
 gamma: 0.99
-learning_rate: 0.0001
+learning_rate: 3.0e-05
+max_wall_time_s: 1320
 n_envs: 8
 n_epochs: 10
-n_steps: 512
-n_timesteps: 372416
+n_steps: 256
+n_timesteps: 400000
 noise_std: 0.1
 noise_type: null
 normalize:
@@ -40,6 +42,7 @@ policy_kwargs:
   - 64
   - 64
 rescale_action: true
+select_by: log_iae
 termination_penalty: 0.0
 train_scenarios:
 - hover_train
@@ -53,3 +56,28 @@ train_seed_range:
 train_variants:
 - disturbance_scale: random
   inertia_scale: random
+warm_start:
+  epochs: 30
+  expert: pd
+  kd: 0.2
+  kp: 2.0
+  log_std: -3.0
+  loss: relative
+  r:
+  - 6
+  - 7
+  - 8
+  rd:
+  - 9
+  - 10
+  - 11
+  rel_eps: 0.02
+  steps: 8000
+  y:
+  - 0
+  - 1
+  - 2
+  yd:
+  - 3
+  - 4
+  - 5
