@@ -230,10 +230,7 @@ def test_usv_residual_per_follower_equals_stacked_view():
 
 # Issue #6's acceptance per plant; the plants listed here do not meet it yet (strict xfail with
 # the measured numbers), the others must.
-ACCEPTANCE_XFAIL = {
-    "usv": "measured (shipped parameter-shared PPO residual on usv/asofntsmc, best model at 909 k steps, seed "
-           "200000): IAE_z ratio 0.971-1.032 (worst usv_paper_ex1_alt4 ds 0), CI ratio 1.045-1.120; 0 of 9 pass",
-}
+ACCEPTANCE_XFAIL: dict[str, str] = {}  # every shipped residual meets it (2026-12-16)
 
 
 @pytest.mark.parametrize("plant", [

@@ -238,11 +238,13 @@ smc_gym/USVFormationResidual-v0:
 # with the base's torques in the agent's observation, the clone copied their chattering (CI
 # 1.09-1.42x the base at disturbance factor 1), so the agent does not see them
 # (base_action_in_obs: false; CI 0.91-1.06x); the plain clone then missed the 10 % at factor 2
-# (IAE_z 0.90-0.91: its own errors lead it where the expert's data is thin), so two DAgger rounds
-# relabel the states the clone visits (9/9, IAE_z 0.79-0.90). Model selection by the mean log
-# IAE_z of the evaluation episodes.
+# (IAE_z 0.90-0.91: its own errors lead it where the expert's data is thin), so DAgger rounds
+# relabel the states the clone visits: two rounds gave 9/9 (IAE_z 0.79-0.90) as a warm start,
+# but PPO then picked a model at 205 k steps at 0.901 on usv_paper_ex1 ds 2 (8/9); four rounds
+# (this entry, shipped): the warm start stayed the best model by mean log IAE_z (9/9, 0.80-0.89).
+# 15 min in all (9.5 of them the warm start's 288 k env steps).
 usv_formation_v0:
-  max_wall_time_s: 1320  # <= 22 min of training on this machine (issue: <= 30 min)
+  max_wall_time_s: 900  # the run's whole wall time, warm start included (issue: <= 30 min)
   base_action_in_obs: false
   select_by: log_iae
   n_timesteps: !!float 6e5
@@ -253,7 +255,7 @@ usv_formation_v0:
   eval_scenarios: [usv_paper_ex1, usv_train, usv_paper_ex1_pos, usv_paper_ex1_alt4]
   eval_episodes: 8
   warm_start: {expert: usv_pd, kp: [10000.0, 10000.0, 10000.0], kd: [-3000.0, -3000.0, -1000.0],
-               steps: 12000, epochs: 60, log_std: -3.0, dagger_rounds: 2, dagger_steps: 6000, dagger_epochs: 30}
+               steps: 12000, epochs: 60, log_std: -3.0, dagger_rounds: 4, dagger_steps: 6000, dagger_epochs: 30}
   action_coef: 0.0
   n_steps: 512
   batch_size: 256
