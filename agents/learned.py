@@ -78,6 +78,17 @@ class SB3Actor:
         state = torch.load(weights, map_location="cpu", weights_only=True)
         self.policy.load_state_dict(state)
         self.policy.set_training_mode(False)
+        # PPO's deterministic action is the actor head's mean: evaluated in float64 (below), so
+        # that a shipped policy's trajectories do not depend on the CPU's float32 kernels (with
+        # SB3's float32 forward, an AVX-512 machine changed a recorded cart-pole chattering
+        # index by 1.9e-4 relative: sliding-mode loops amplify one-ulp action differences)
+        from stable_baselines3.common.distributions import DiagGaussianDistribution
+        from stable_baselines3.common.torch_layers import FlattenExtractor
+
+        self._f64 = (algo == "ppo" and isinstance(self.policy.action_dist, DiagGaussianDistribution)
+                     and isinstance(self.policy.pi_features_extractor, FlattenExtractor))
+        if self._f64:
+            self.policy.double()
         norm = meta.get("obs_norm")
         self._norm = None
         if norm:
@@ -92,8 +103,19 @@ class SB3Actor:
         if self._norm is not None:
             mean, std, clip = self._norm
             o = np.clip((o - mean) / std, -clip, clip)
-        a, _ = self.policy.predict(o, deterministic=True)
-        return np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
+        if self._f64:
+            import torch
+
+            with torch.no_grad():
+                x = torch.as_tensor(np.atleast_2d(o), dtype=torch.float64)
+                # Box observations: SB3's preprocessing is only a float32 cast, skipped here
+                mean = self.policy.action_net(self.policy.mlp_extractor.forward_actor(self.policy.pi_features_extractor(x)))
+            a = mean.numpy().reshape(o.shape[:-1] + (-1,))
+        else:
+            a, _ = self.policy.predict(o, deterministic=True)
+        # rounded to float32, the dtype of the agent's Box: the same action an SB3 agent submits
+        # to the residual env (the wrapper-semantics test checks this bitwise)
+        return np.clip(np.asarray(a, dtype=np.float32).astype(np.float64), -1.0, 1.0)
 
 
 @lru_cache(maxsize=16)

@@ -249,3 +249,20 @@ def test_grid_eval_workers_give_the_same_rows():
     one = runner.grid_eval("cartpole", ["cartpole/ftsmc_sta"], settings=st)
     two = runner.grid_eval("cartpole", ["cartpole/ftsmc_sta"], settings=st, workers=2)
     assert one == two and len(one) == 2
+
+
+@pytest.mark.parametrize("plant,kind,folder", SHIPPED, ids=IDS)
+def test_float64_actor_is_sb3s_deterministic_action(plant, kind, folder):
+    """SB3Actor evaluates PPO's mean in float64 (CPU-independent recordings): the same function
+    as SB3's own float32 ``predict``, to float32 precision."""
+    import copy
+
+    actor = learned.SB3Actor(folder)
+    n = int(actor.meta["obs_dim"]) if actor.obs_indices is None else int(actor.obs_indices.max()) + 1
+    obs = np.random.default_rng(0).normal(size=(16, n))
+    ours = actor(obs)
+    ref = copy.deepcopy(actor)
+    ref._f64 = False
+    ref.policy.float()
+    np.testing.assert_allclose(ours, ref(obs), atol=1e-5)
+    assert actor._f64 and ours.shape == (16, int(actor.meta["act_dim"]))
