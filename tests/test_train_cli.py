@@ -182,7 +182,8 @@ def test_usv_residual_parallel_zero_residual_is_base_and_vec_env_builds():
     assert venv.num_envs == 2 * len(par.possible_agents)  # one entry per follower per formation
     venv.seed(0)
     o = venv.reset()
-    assert o.shape == (venv.num_envs, robs["usv_1"].shape[0])
+    # the yml entry hides the base's torques from the agent (base_action_in_obs: false)
+    assert o.shape == (venv.num_envs, robs["usv_1"].shape[0] - (0 if run["base_action_in_obs"] else 3))
     o, r, d, i = venv.step(np.zeros((venv.num_envs, 3), np.float32))
     assert np.isfinite(r).all()
     venv.close()
