@@ -476,7 +476,8 @@ def make_eval_callback(run_dir: Path, evaluator: Evaluator, every: int, stopper:
                        select_by: str = "return"):
     from stable_baselines3.common.callbacks import BaseCallback
 
-    selection_score({"return": 0.0, "mean_log_iae": 0.0}, select_by)  # fail early on a bad name
+    if select_by not in SELECT_BY:  # fail before training, not at the first evaluation
+        raise ConfigError(f"select_by must be one of {list(SELECT_BY)}, got {select_by!r}")
 
     class _Eval(BaseCallback):
         def __init__(self) -> None:

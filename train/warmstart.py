@@ -140,17 +140,20 @@ def warm_start(model: Any, venv: Any, ws: dict[str, Any], scale, seed: int) -> d
         raise ConfigError("warm_start supports on-policy actor-critic algorithms (ppo) only")
     expert = make_expert(ws, scale)
     norm = venv if isinstance(venv, VecNormalize) else None
+
+    def original(obs: np.ndarray) -> np.ndarray:  # the raw observation the expert reads
+        return norm.get_original_obs() if norm is not None else obs
     t0 = time.time()
     steps = int(ws["steps"])
     obs = venv.reset()
-    raw = norm.get_original_obs() if norm is not None else obs
+    raw = original(obs)
     O, A, R, D = [], [], [], []
     for _ in range(steps):
         a = expert(raw).astype(np.float32)
         O.append(np.asarray(raw, dtype=np.float64).copy())
         A.append(a)
         obs, rew, done, _ = venv.step(a)
-        raw = norm.get_original_obs() if norm is not None else obs
+        raw = original(obs)
         R.append(np.asarray(rew, dtype=np.float64))
         D.append(np.asarray(done, dtype=np.float64))
     gamma = float(model.gamma)
@@ -192,14 +195,14 @@ def warm_start(model: Any, venv: Any, ws: dict[str, Any], scale, seed: int) -> d
     raw_d, act_d = [raw_all], [np.concatenate(A)]
     for _ in range(rounds):
         obs = venv.reset()
-        raw = norm.get_original_obs() if norm is not None else obs
+        raw = original(obs)
         for _ in range(d_steps):
             raw_d.append(np.asarray(raw, dtype=np.float64).copy())
             act_d.append(expert(raw).astype(np.float32))
             with torch.no_grad():
                 a = pol.get_distribution(torch.as_tensor(obs, dtype=torch.float32)).distribution.mean.numpy()
             obs, _, _, _ = venv.step(np.clip(a, -1.0, 1.0).astype(np.float32))
-            raw = norm.get_original_obs() if norm is not None else obs
+            raw = original(obs)
         r_all = np.concatenate(raw_d)
         X = torch.as_tensor(norm.normalize_obs(r_all) if norm is not None else r_all, dtype=torch.float32)
         Y = torch.as_tensor(np.concatenate(act_d), dtype=torch.float32)
