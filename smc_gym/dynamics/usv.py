@@ -72,20 +72,29 @@ def deltad_mode_code(mode: str) -> int:
 
 
 # ------------------------------------------------------------------ disturbances (spec 4)
+def wave(t, ds, sin, cos) -> tuple:
+    """tau_w(t) times ``ds`` in the body frame (N, N, N m), literal reading of spec 4 [A].
+
+    ``sin`` and ``cos`` are those of the time's backend (math for a float time, numpy for
+    per-env times, compiled ones in :mod:`smc_gym.dynamics.usv_kernel`).
+    """
+    return (
+        ds * (100.0 + 50.0 * sin(0.02 * t) * cos(t)),
+        ds * (200.0 + 50.0 * sin(0.03 * t) * cos(0.8 * t)),
+        ds * (50.0 * cos(0.01 * t)),
+    )
+
+
 def tau_w(t, xp=SCALAR) -> list:
     """Environmental disturbance in the body frame (N, N, N m), literal reading [A]."""
-    return [
-        100.0 + 50.0 * xp.sin(0.02 * t) * xp.cos(t),
-        200.0 + 50.0 * xp.sin(0.03 * t) * xp.cos(0.8 * t),
-        50.0 * xp.cos(0.01 * t),
-    ]
+    return list(wave(t, 1.0, xp.sin, xp.cos))
 
 
 def delta_d(u, v, r, mode: int = 1, xp=SCALAR) -> list:
     """Uncertain damping force Deltad(nu) (N, N, N m); enters as -Deltad (spec 4) [A].
 
     mode 1 (vector): [20 - 0.3 u v^2 + 0.4 v^2 r, 0.1 u v, 0.2 u r^2 + 0.3 u r v^3];
-    mode 2 (diag-matrix): diag(those rows) nu; mode 0: zero.
+    mode 2 (diag-matrix): diag(those rows) nu; mode 0: zero. (:func:`deriv` inlines it.)
     """
     if mode == 0:
         z = u * 0.0
@@ -100,67 +109,79 @@ def delta_d(u, v, r, mode: int = 1, xp=SCALAR) -> list:
 
 
 # ------------------------------------------------------------------------------ plant rhs
-def rhs(t, x, tau, p: USVParams, ds: float = 1.0, dmode: int = 1, xp=SCALAR, tp=None) -> tuple:
-    """d/dt of x = [x, y, psi, u, v, r] (m, m, rad, m/s, m/s, rad/s) under body-frame tau.
+def model_constants(p: USVParams, ds=1.0, dmode: int = 1) -> tuple:
+    """The constants :func:`deriv` reads, as one flat tuple ``q``.
 
-    Body-frame Fossen model of spec section 3: nudot = M^-1 (tau + tau_w(t) - C(nu) nu -
-    Dbar nu - Deltad(nu)), etadot = R(psi) nu. ``ds`` scales tau_w and Deltad
-    (``disturbance_scale``), ``dmode`` is the Deltad reading (:func:`deltad_mode_code`).
-    ``tp`` is the backend for functions of ``t`` alone (defaults to ``xp``; SCALAR when all
-    followers share one float time). One evaluation of :func:`make_rhs`, the single copy of
-    the equations (a test checks it against the matrix form).
+    (m11, m22, m_avg, d11, d22, d23, d32, d33, i22, i23, i32, i33, 1/m11, ds, dmode) with
+    i.. the inverse sway-yaw block of M; ``ds`` a float or an ``(N,)`` array (per env),
+    ``dmode`` the Deltad reading code (:func:`deltad_mode_code`) as a float.
+    """
+    i22, i23, i32, i33 = p.minv_block
+    return (p.m11, p.m22, p.m_avg, p.d11, p.d22, p.d23, p.d32, p.d33, i22, i23, i32, i33, 1.0 / p.m11, ds,
+            float(dmode))
+
+
+def deriv(x, c, s, tau, w, q) -> tuple:
+    """d/dt of x = [x, y, psi, u, v, r] (m, m, rad, m/s, m/s, rad/s): the plant's equations.
+
+    Body-frame Fossen model of spec section 3 (paper eqs. 1-2): nudot = M^-1 (tau + tau_w -
+    C(nu) nu - Dbar nu - ds Deltad(nu)), etadot = R(psi) nu, with c = cos psi, s = sin psi,
+    w = ds tau_w(t) (:func:`wave`) and q = :func:`model_constants`. Plain arithmetic only, so
+    the one copy serves floats, ``(N,)`` arrays and the compiled kernel alike.
+    """
+    m11, m22, m_avg, d11, d22, d23, d32, d33, i22, i23, i32, i33, inv_m11, ds, dmode = q
+    u, v, r = x[3], x[4], x[5]
+    k = m22 * v + m_avg * r  # -c13 = m22 v + (m23 + m32) r / 2
+    f0 = tau[0] + w[0] + k * r - d11 * u
+    f1 = tau[1] + w[1] - m11 * u * r - d22 * v - d23 * r
+    f2 = tau[2] + w[2] - k * u + m11 * u * v - d32 * v - d33 * r
+    if dmode:  # Deltad(nu), inlined (see delta_d)
+        v2 = v * v
+        e0 = 20.0 - 0.3 * u * v2 + 0.4 * v2 * r
+        e1 = 0.1 * u * v
+        e2 = 0.2 * u * r * r + 0.3 * u * r * v2 * v
+        if dmode == 2:
+            e0, e1, e2 = e0 * u, e1 * v, e2 * r
+        f0 = f0 - ds * e0
+        f1 = f1 - ds * e1
+        f2 = f2 - ds * e2
+    return (c * u - s * v, s * u + c * v, r, f0 * inv_m11, i22 * f1 + i23 * f2, i32 * f1 + i33 * f2)
+
+
+def rhs(t, x, tau, p: USVParams, ds: float = 1.0, dmode: int = 1, xp=SCALAR, tp=None) -> tuple:
+    """d/dt of x = [x, y, psi, u, v, r] under body-frame tau at time t (s).
+
+    ``ds`` scales tau_w and Deltad (``disturbance_scale``), ``dmode`` is the Deltad reading
+    (:func:`deltad_mode_code`). ``tp`` is the backend for functions of ``t`` alone (defaults
+    to ``xp``; SCALAR when all followers share one float time). One evaluation of
+    :func:`make_rhs` (a test checks it against the matrix form).
     """
     return make_rhs(p, ds, dmode, xp, xp if tp is None else tp, memo=False)(t, x, tau)
 
 
 def make_rhs(p: USVParams, ds: float = 1.0, dmode: int = 1, xp=SCALAR, tp=SCALAR, memo: bool = True):
-    """The plant's right-hand side ``f(t, x, tau)`` with the parameters bound once.
+    """The plant's right-hand side ``f(t, x, tau)`` (:func:`deriv`) with the constants bound once.
 
     tau_w depends on t only and is the same for every follower, while RK4 evaluates it 40
     times per follower per control step at only 2 n_sub + 1 distinct stage times: with
     ``memo`` (float times only) ``f.cache`` keeps those values, keyed by the stage time and
-    cleared by the env at every control step, so all followers share them.
+    cleared by the env at every control step, so all followers share them. ``ds`` may be an
+    ``(N,)`` array that the caller updates in place (read at every call).
     """
     sin, cos = xp.sin, xp.cos
     tsin, tcos = tp.sin, tp.cos
-    m11, m22, m_avg = p.m11, p.m22, p.m_avg
-    d11, d22, d23, d32, d33 = p.d11, p.d22, p.d23, p.d32, p.d33
-    i22, i23, i32, i33 = p.minv_block
-    inv_m11 = 1.0 / m11
+    q = model_constants(p, ds, dmode)
     cache: dict = {}
 
-    def wave(t):
-        """tau_w(t) (N, N, N m), literal reading of spec 4 [A], times ds."""
-        return (
-            ds * (100.0 + 50.0 * tsin(0.02 * t) * tcos(t)),
-            ds * (200.0 + 50.0 * tsin(0.03 * t) * tcos(0.8 * t)),
-            ds * (50.0 * tcos(0.01 * t)),
-        )
-
     def f(t, x, tau):
-        _, _, psi, u, v, r = x
         if memo:
             w = cache.get(t)
             if w is None:
-                w = cache[t] = wave(t)
+                w = cache[t] = wave(t, ds, tsin, tcos)
         else:
-            w = wave(t)
-        c, s = cos(psi), sin(psi)
-        k = m22 * v + m_avg * r  # -c13 = m22 v + (m23 + m32) r / 2
-        f0 = tau[0] + w[0] + k * r - d11 * u
-        f1 = tau[1] + w[1] - m11 * u * r - d22 * v - d23 * r
-        f2 = tau[2] + w[2] - k * u + m11 * u * v - d32 * v - d33 * r
-        if dmode:  # Deltad(nu), inlined (see delta_d)
-            v2 = v * v
-            e0 = 20.0 - 0.3 * u * v2 + 0.4 * v2 * r
-            e1 = 0.1 * u * v
-            e2 = 0.2 * u * r * r + 0.3 * u * r * v2 * v
-            if dmode == 2:
-                e0, e1, e2 = e0 * u, e1 * v, e2 * r
-            f0 = f0 - ds * e0
-            f1 = f1 - ds * e1
-            f2 = f2 - ds * e2
-        return (c * u - s * v, s * u + c * v, r, f0 * inv_m11, i22 * f1 + i23 * f2, i32 * f1 + i33 * f2)
+            w = wave(t, ds, tsin, tcos)
+        psi = x[2]
+        return deriv(x, cos(psi), sin(psi), tau, w, q)
 
     f.cache = cache
     return f
