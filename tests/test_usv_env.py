@@ -212,6 +212,7 @@ def test_observation_layout_paper_and_padding():
 
 
 def test_divergence_ends_all_agents(monkeypatch):
+    monkeypatch.setenv("SMC_GYM_JIT", "off")  # the pure-Python rhs is patched (test_jit checks the kernel)
     env = usv_formation_v0.parallel_env()
     obs0, _ = env.reset(seed=0)
     env.step({a: np.zeros(3) for a in env.agents})

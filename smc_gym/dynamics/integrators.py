@@ -12,6 +12,8 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 from functools import cache
 
+import numpy as np
+
 Deriv = Callable[[float, Sequence, Sequence], Sequence]
 
 
@@ -51,3 +53,46 @@ def rk4(f: Deriv, t: float, x: Sequence, u: Sequence, dt: float, n_sub: int = 1)
     evaluated inside every RK4 stage.
     """
     return _unrolled(len(x))(f, t, x, u, dt, n_sub)
+
+
+
+def make_rk4_array(f: Callable) -> Callable:
+    """:func:`rk4` on 2-D float arrays, for a derivative ``f(t, x, u, q)`` of x's shape.
+
+    Returns ``rk4_array(t, x, u, dt, n_sub, q)``: ``x`` is ``(rows, dims)`` (e.g. one row per
+    follower, so that ``f`` can share functions of t across rows), ``u`` is held and ``q``
+    (the model's constants) passed through. Written so that numba compiles it with ``f``
+    bound (:mod:`smc_gym.dynamics.usv_kernel`; a closure, so that numba can cache it); the
+    stage arithmetic is :func:`rk4`'s in the same order, so both give the same floats (a test
+    checks it bit for bit).
+    """
+
+    def rk4_array(t, x, u, dt, n_sub, q):
+        h = dt / n_sub
+        h2 = 0.5 * h
+        h6 = h / 6.0
+        y = x.copy()
+        m, n = y.shape
+        z = np.empty_like(y)
+        for j in range(n_sub):
+            ti = t + j * h
+            tm = ti + h2
+            a = f(ti, y, u, q)
+            for r in range(m):
+                for i in range(n):
+                    z[r, i] = y[r, i] + h2 * a[r, i]
+            b = f(tm, z, u, q)
+            for r in range(m):
+                for i in range(n):
+                    z[r, i] = y[r, i] + h2 * b[r, i]
+            c = f(tm, z, u, q)
+            for r in range(m):
+                for i in range(n):
+                    z[r, i] = y[r, i] + h * c[r, i]
+            d = f(ti + h, z, u, q)
+            for r in range(m):
+                for i in range(n):
+                    y[r, i] = y[r, i] + h6 * (a[r, i] + 2.0 * b[r, i] + 2.0 * c[r, i] + d[r, i])
+        return y
+
+    return rk4_array

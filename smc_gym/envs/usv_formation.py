@@ -16,6 +16,7 @@ from gymnasium import spaces
 from gymnasium.utils import seeding
 from pettingzoo import ParallelEnv
 
+from smc_gym import jit
 from smc_gym.backend import SCALAR
 from smc_gym.config import Param, resolve_settings
 from smc_gym.dynamics import usv as dyn
@@ -123,6 +124,8 @@ class USVFormationParallelEnv(ParallelEnv):
     d33 = 50 kg m^2/s (:mod:`smc_gym.dynamics.usv`). Control period dt = 0.01 s; RK4 with
     ``substeps`` = 10 sub-steps of 1 ms, tau held (ZOH); tau_w and Deltad evaluated at every
     RK4 stage. All followers are integrated over the same step. psi is never wrapped.
+    With numba installed (``pip install "smc-gym[fast]"``) the integration runs compiled
+    from the same equations and gives the same floats (:mod:`smc_gym.jit`; ``SMC_GYM_JIT``).
     The leader eta_L = [3 sin t, 3 cos t, -t] is evaluated in closed form.
 
     ## Action Space
@@ -244,6 +247,8 @@ class USVFormationParallelEnv(ParallelEnv):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(f"{where}: render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode
+        self.jit = jit.enabled()  # compiled RK4 of the followers (same floats), see smc_gym.jit
+        self._stepper = None
 
         n = sc.n_followers
         self.n_followers = n
@@ -318,6 +323,11 @@ class USVFormationParallelEnv(ParallelEnv):
             ds = float(rng.uniform(*DS_RANGE))
         self._ep = USVEpisode(float(ds), dyn.deltad_mode_code(self.cfg["deltaD_mode"]))
         self._f = self._deriv_fn(self._ep, SCALAR)
+        if self.jit:
+            from smc_gym.dynamics import usv_kernel  # imports numba: only when enabled
+
+            self._stepper = usv_kernel.make_stepper(self._true, self._ep.disturbance_scale, self._ep.deltad_mode,
+                                                    self.dt, self.substeps, STATE_BOUNDS)
         n = self.n_followers
         self._x = [[float(v) for v in x0[6 * i: 6 * i + 6]] for i in range(n)]
         self._u = [[0.0, 0.0, 0.0] for _ in range(n)]
@@ -345,18 +355,21 @@ class USVFormationParallelEnv(ParallelEnv):
         cache = getattr(self._f, "cache", None)
         if cache is not None:
             cache.clear()  # tau_w at this step's stage times, shared by the followers
-        x_new = [rk4(self._f, t0, x, u, self.dt, self.substeps) for x, u in zip(self._x, us)]
         self._k += 1
         t1 = self._k * self.dt
-        reason = None
-        if not all(math.isfinite(v) for x in x_new for v in x):
-            reason = "non_finite"
-        elif any(abs(v) > b for x in x_new for v, b in zip(x, STATE_BOUNDS)):
-            reason = "state_bounds"
-        if reason is None:
-            acc = [self._measure_acc(t1, x, u) for x, u in zip(x_new, us)]
-            if not all(math.isfinite(v) for a in acc for v in a):
+        if self._stepper is not None:  # compiled, same floats and checks
+            x_new, acc, reason = self._stepper(t0, t1, self._x, us)
+        else:
+            x_new = [rk4(self._f, t0, x, u, self.dt, self.substeps) for x, u in zip(self._x, us)]
+            reason = None
+            if not all(math.isfinite(v) for x in x_new for v in x):
                 reason = "non_finite"
+            elif any(abs(v) > b for x in x_new for v, b in zip(x, STATE_BOUNDS)):
+                reason = "state_bounds"
+            if reason is None:
+                acc = [self._measure_acc(t1, x, u) for x, u in zip(x_new, us)]
+                if not all(math.isfinite(v) for a in acc for v in a):
+                    reason = "non_finite"
         if reason is not None:
             # keep the last finite state and observations; every agent is done
             self._u = us

@@ -1,0 +1,149 @@
+"""The optional compiled USV step (smc_gym.jit, smc_gym.dynamics.usv_kernel) gives the same
+floats, checks and errors as the pure-Python path; without numba nothing changes."""
+
+from __future__ import annotations
+
+import math
+import subprocess
+import sys
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import agents
+import smc_gym  # noqa: F401 - registers the ids
+from smc_gym import jit
+from smc_gym.dynamics import usv as dyn
+from smc_gym.dynamics.integrators import make_rk4_array, rk4
+from smc_gym.envs import usv_formation_v0
+from smc_gym.errors import ConfigError
+
+needs_numba = pytest.mark.skipif(not jit.available(), reason='numba not installed (pip install "smc-gym[fast]")')
+
+
+# ------------------------------------------------------------------ no numba needed
+def test_rk4_array_is_rk4_bit_for_bit_in_plain_python():
+    """The array RK4 that numba compiles does rk4's arithmetic in the same order."""
+    p = dyn.USVParams()
+    q = dyn.model_constants(p, 1.3, 1)
+
+    def f_rows(t, X, U, q):
+        out = np.empty_like(X)
+        w = dyn.wave(t, q[13], math.sin, math.cos)
+        for i in range(X.shape[0]):
+            out[i] = dyn.deriv(X[i].tolist(), math.cos(X[i, 2]), math.sin(X[i, 2]), U[i].tolist(), w, q)
+        return out
+
+    rng = np.random.default_rng(3)
+    X = rng.normal(size=(3, 6))
+    U = rng.normal(scale=300.0, size=(3, 3))
+    got = make_rk4_array(f_rows)(0.37, X, U, 0.01, 10, q)
+    f = dyn.make_rhs(p, 1.3, 1)
+    want = [rk4(f, 0.37, X[i].tolist(), U[i].tolist(), 0.01, 10) for i in range(3)]
+    np.testing.assert_array_equal(got, np.array(want))
+
+
+def test_mode_is_validated(monkeypatch):
+    monkeypatch.setenv(jit.ENV_VAR, "fast please")
+    with pytest.raises(ConfigError, match="SMC_GYM_JIT"):
+        jit.enabled()
+    monkeypatch.setenv(jit.ENV_VAR, "off")
+    assert jit.enabled() is False
+    assert usv_formation_v0.parallel_env().jit is False
+
+
+def test_on_without_numba_is_a_clear_error(monkeypatch):
+    monkeypatch.setenv(jit.ENV_VAR, "on")
+    monkeypatch.setattr(jit, "available", lambda: False)
+    with pytest.raises(ConfigError, match=r"smc-gym\[fast\]"):
+        usv_formation_v0.parallel_env()
+    monkeypatch.setenv(jit.ENV_VAR, "auto")
+    assert usv_formation_v0.parallel_env().jit is False  # auto falls back to pure Python
+
+
+def test_import_does_not_import_numba():
+    code = (
+        "import sys, gymnasium as gym, smc_gym, agents; "
+        "e = gym.make('smc_gym/QTRAttitude-v0'); e.reset(seed=0); e.step(e.action_space.sample()); "
+        "print('numba' in sys.modules)"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+# --------------------------------------------------------------------- with numba
+def _episode(monkeypatch, mode: str, steps: int, **kwargs):
+    monkeypatch.setenv(jit.ENV_VAR, mode)
+    env = gym.make("smc_gym/USVFormation-v0", **kwargs)
+    assert env.unwrapped.par.jit is (mode == "on")
+    pol = agents.make_policy("usv/asofntsmc", env)
+    rows = []
+    for seed in (0, 7):
+        obs, info = env.reset(seed=seed)
+        pol.reset()
+        rows.append((obs, info["state"], info["acceleration"]))
+        for _ in range(steps):
+            obs, r, te, tr, info = env.step(pol.act(obs))
+            rows.append((obs, np.array([r, te, tr]), info["state"], info["acceleration"], info["disturbance"]))
+            if te or tr:
+                break
+    return rows
+
+
+@needs_numba
+@pytest.mark.parametrize(
+    "kwargs",
+    [{}, {"disturbance_scale": "random", "deltaD_mode": "diag-matrix"}, {"deltaD_mode": "off", "substeps": 3}],
+    ids=["paper", "random-ds-diag", "no-deltad-3-substeps"],
+)
+def test_compiled_step_equals_python_bit_for_bit(monkeypatch, kwargs):
+    """Observations, rewards, flags, states, accelerations: identical floats, under the
+    baseline in the loop (its actions depend on every float of the observation)."""
+    a = _episode(monkeypatch, "on", 300, **kwargs)
+    b = _episode(monkeypatch, "off", 300, **kwargs)
+    assert len(a) == len(b)
+    for ra, rb in zip(a, b):
+        for xa, xb in zip(ra, rb):
+            np.testing.assert_array_equal(xa, xb)
+
+
+@needs_numba
+@pytest.mark.parametrize("what", ["nan", "bounds"])
+def test_compiled_divergence_checks_match_python(monkeypatch, what):
+    results = []
+    for mode in ("on", "off"):
+        monkeypatch.setenv(jit.ENV_VAR, mode)
+        env = usv_formation_v0.parallel_env()
+        env.reset(seed=0)
+        env.step({a: np.zeros(3) for a in env.agents})
+        if what == "nan":
+            env._x[1][4] = float("nan")
+        else:
+            env._x[0][3] = 1.5e3  # surge speed beyond STATE_BOUNDS (1e3 m/s)
+        last = {a: o.copy() for a, o in env._last_obs.items()}
+        obs, rew, term, trunc, infos = env.step({a: np.full(3, 10.0) for a in env.agents})
+        assert all(term.values()) and env.agents == []
+        for a in obs:
+            np.testing.assert_array_equal(obs[a], last[a])
+        results.append(infos)
+    for a in results[0]:
+        assert results[0][a]["termination"] == results[1][a]["termination"] == ("non_finite" if what == "nan" else "state_bounds")
+        np.testing.assert_array_equal(results[0][a]["state"], results[1][a]["state"])  # NaN == NaN here
+
+
+@needs_numba
+def test_kernel_stepper_on_lists():
+    from smc_gym.dynamics import usv_kernel
+
+    p = dyn.USVParams()
+    xs = [[1.0, 2.0, 0.3, 1.0, 0.2, 0.05], [-3.0, 1.0, -0.2, 0.5, -0.1, 0.02]]
+    us = [[10.0, 5.0, 1.0], [-100.0, 30.0, -4.0]]
+    step = usv_kernel.make_stepper(p, 0.7, 2, 0.01, 10, (1e5, 1e5, 1e6, 1e3, 1e3, 1e3))
+    x_new, acc, reason = step(0.57, 0.58, xs, us)
+    f = dyn.make_rhs(p, 0.7, 2)
+    want = [rk4(f, 0.57, x, u, 0.01, 10) for x, u in zip(xs, us)]
+    assert reason is None and x_new == want
+    for x, u, a in zip(want, us, acc):
+        xd = f(0.58, x, u)
+        assert a == dyn.accel(math.cos(x[2]), math.sin(x[2]), xd[3:6], x[3:6])
