@@ -6,16 +6,23 @@ For each env: single env through ``gym.make`` with a fixed action and with its p
 baseline in the loop (the baseline's ``act`` counted), and the native vector env at
 N = 1, 64, 1024 with and without the batched baseline. The peers, in the same process:
 ``CartPole-v1`` through ``gym.make`` with pre-drawn actions, and gymnasium's
-``CartPoleVectorEnv`` at N = 1024. Ratios are to those peers. Timings are medians of
-``--repeats`` timed runs of at least ``--seconds`` each.
+``CartPoleVectorEnv`` at N = 1024. Timings are medians of ``--repeats`` timed runs of at
+least ``--seconds`` each; every run is preceded by a run of its peer, and a ratio is the median
+of those paired ratios (a machine whose speed drifts during the run, as shared cores do, still
+gives fair ratios). With numba installed (the ``fast``
+extra) the USV single env is also measured with its compiled kernel forced on and off, with the
+wall time of a fresh process's first step (:mod:`smc_gym.jit`).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import os
 import platform
 import statistics
+import subprocess
+import sys
 import time
 from pathlib import Path
 
@@ -33,23 +40,41 @@ BASELINE = {
 }
 
 
-def _rate(fn, seconds: float, repeats: int) -> float:
-    """Median calls/s of ``fn(n) -> steps done`` over ``repeats`` runs of >= ``seconds``."""
+def _timed(fn, seconds: float) -> float:
+    """Calls/s of ``fn(n) -> steps done`` over one run of >= ``seconds``."""
+    n, steps, t0 = 64, 0, time.perf_counter()
+    while True:
+        steps += fn(n)
+        el = time.perf_counter() - t0
+        if el >= seconds:
+            return steps / el
+        n = min(n * 2, 1 << 16)
+
+
+def _rate(fn, seconds: float, repeats: int, peer=None):
+    """Median calls/s of ``fn(n) -> steps done`` over ``repeats`` runs of >= ``seconds``.
+
+    With ``peer`` (a peer's run function) each run is preceded by a run of the peer and the
+    result is ``(median rate, median of the paired ratios)``: the ratio of each run to the
+    peer measured just before it, so that a machine whose speed drifts during the benchmark
+    (shared cores) still gives fair ratios.
+    """
     fn(50)  # warm-up
-    rates = []
+    if peer is not None:
+        peer(50)
+    rates, ratios = [], []
     for _ in range(repeats):
-        n, steps, t0 = 64, 0, time.perf_counter()
-        while True:
-            steps += fn(n)
-            el = time.perf_counter() - t0
-            if el >= seconds:
-                break
-            n = min(n * 2, 1 << 16)
-        rates.append(steps / el)
-    return statistics.median(rates)
+        p = _timed(peer, seconds) if peer is not None else None
+        v = _timed(fn, seconds)
+        rates.append(v)
+        if p is not None:
+            ratios.append(v / p)
+    if peer is None:
+        return statistics.median(rates)
+    return statistics.median(rates), statistics.median(ratios)
 
 
-def single_rate(env_id: str, policy: str | None, seconds: float, repeats: int) -> float:
+def single_rate(env_id: str, policy: str | None, seconds: float, repeats: int, peer=None):
     env = gym.make(env_id)
     obs, _ = env.reset(seed=0)
     pol = agents.make_policy(policy, env) if policy else None
@@ -68,11 +93,11 @@ def single_rate(env_id: str, policy: str | None, seconds: float, repeats: int) -
         state["obs"] = obs
         return n
 
-    return _rate(run, seconds, repeats)
+    return _rate(run, seconds, repeats, peer)
 
 
 def vector_rate(env_id: str, n_envs: int, policy: str | None, seconds: float, repeats: int,
-                share_time: bool = True) -> float:
+                share_time: bool = True, peer=None):
     venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point")
     if not share_time:  # per-env time arrays, as after unequal episode ends
         venv.unwrapped.share_time = False
@@ -92,10 +117,11 @@ def vector_rate(env_id: str, n_envs: int, policy: str | None, seconds: float, re
         state["obs"] = obs
         return k * n_envs
 
-    return _rate(run, seconds, repeats)
+    return _rate(run, seconds, repeats, peer)
 
 
-def peer_single(seconds: float, repeats: int) -> float:
+def peer_single_run():
+    """Run function of the single-env peer: CartPole-v1 through gym.make, pre-drawn actions."""
     env = gym.make("CartPole-v1")
     env.reset(seed=0)
     acts = np.random.default_rng(0).integers(0, 2, size=1 << 16).tolist()
@@ -107,10 +133,15 @@ def peer_single(seconds: float, repeats: int) -> float:
                 env.reset()
         return n
 
-    return _rate(run, seconds, repeats)
+    return run
 
 
-def peer_vector(n_envs: int, seconds: float, repeats: int) -> float:
+def peer_single(seconds: float, repeats: int) -> float:
+    return _rate(peer_single_run(), seconds, repeats)
+
+
+def peer_vector_run(n_envs: int):
+    """Run function of the batched peer: gymnasium's CartPoleVectorEnv with N = n_envs."""
     from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
 
     venv = CartPoleVectorEnv(num_envs=n_envs)
@@ -123,7 +154,11 @@ def peer_vector(n_envs: int, seconds: float, repeats: int) -> float:
             venv.step(acts[i & 63])
         return k * n_envs
 
-    return _rate(run, seconds, repeats)
+    return run
+
+
+def peer_vector(n_envs: int, seconds: float, repeats: int) -> float:
+    return _rate(peer_vector_run(n_envs), seconds, repeats)
 
 
 PEER_SIZES = (256, 1024, 4096)
@@ -154,7 +189,7 @@ def machine_factors(peer1: float, peers_vec: dict) -> dict:
 def target_lines(rows: list, peer1: float, peerN: float, factors: dict) -> list:
     """Issue #8's targets next to this run's figures, raw and converted through the peers."""
     f1024 = factors["CartPoleVectorEnv N=1024 (geometric mean)"]
-    out = ["Issue #8 targets. Single env: the target is a ratio to CartPole-v1 measured in this run.",
+    out = ["Issue #8 targets. Single env: the target is a ratio to CartPole-v1 (paired runs, see above).",
            "Batched: the targets are env-steps/s on the ANCHORS machine, which ran the peer",
            f"CartPoleVectorEnv {f1024:.2f}x faster than this run did (N = 1024, interpolated between its",
            "N = 256 and N = 4096 figures); so each batched target is also given as the same ratio to the peer.", "",
@@ -162,15 +197,15 @@ def target_lines(rows: list, peer1: float, peerN: float, factors: dict) -> list:
     by = {row["env"]: row for row in rows if "error" not in row}
     for env_id, t in SINGLE_TARGETS.items():
         if env_id in by:
-            v = by[env_id]["single+baseline"]
-            out.append(f"| single + baseline, {env_id} >= {t}x CartPole-v1 | {v:,.0f} | {v / peer1:.3f} | {t:.3f} | "
-                       f"{'yes' if v / peer1 >= t else 'no'} |")
+            v, q = by[env_id]["single+baseline"], by[env_id]["single+baseline ratio"]
+            out.append(f"| single + baseline, {env_id} >= {t}x CartPole-v1 | {v:,.0f} | {q:.3f} | {t:.3f} | "
+                       f"{'yes' if q >= t else 'no'} |")
     for env_id, t in BATCH_TARGETS.items():
         row = by.get(env_id, {})
         if "N=1024+baseline" in row:
-            v, tr = row["N=1024+baseline"], t / (f1024 * peerN)
+            v, q, tr = row["N=1024+baseline"], row["N=1024+baseline ratio"], t / (f1024 * peerN)
             out.append(f"| N = 1024 + baseline, {env_id} >= {t / 1e6:g} M/s (reference machine) | {v:,.0f} | "
-                       f"{v / peerN:.3f} | {tr:.3f} | {'yes' if v / peerN >= tr else 'no'} as a ratio; "
+                       f"{q:.3f} | {tr:.3f} | {'yes' if q >= tr else 'no'} as a ratio; "
                        f"{'yes' if v >= t else 'no'} in absolute terms here |")
     return out
 
@@ -189,7 +224,7 @@ def usv_fleet(n: int):
     return formation_scenario(f"bench_chain{n}", A, offsets, x0)
 
 
-def usv_parallel_rate(n: int, with_policy: bool, seconds: float, repeats: int) -> float:
+def usv_parallel_rate(n: int, with_policy: bool, seconds: float, repeats: int, peer=None):
     """PettingZoo parallel env steps/s (one step = all n followers) for a chain of n followers."""
     from smc_gym.envs import usv_formation_v0
 
@@ -212,7 +247,46 @@ def usv_parallel_rate(n: int, with_policy: bool, seconds: float, repeats: int) -
         state["obs"] = obs
         return k
 
-    return _rate(run, seconds, repeats)
+    return _rate(run, seconds, repeats, peer)
+
+
+USV_ID = "smc_gym/USVFormation-v0"
+FIRST_STEP = (
+    "import time; t0 = time.perf_counter(); import gymnasium as gym, smc_gym; "
+    "e = gym.make('smc_gym/USVFormation-v0'); e.reset(seed=0); e.step(e.action_space.sample() * 0); "
+    "print(time.perf_counter() - t0)"
+)
+
+
+def first_step_s(mode: str, repeats: int) -> float:
+    """Median wall time (s) of a fresh process's import + make + reset + first USV step."""
+    env = {**os.environ, "SMC_GYM_JIT": mode}
+    out = [float(subprocess.run([sys.executable, "-c", FIRST_STEP], env=env, capture_output=True, text=True,
+                                check=True).stdout.strip().splitlines()[-1]) for _ in range(repeats)]
+    return statistics.median(out)
+
+
+def jit_rows(seconds: float, repeats: int, peer) -> dict:
+    """The USV single env with the compiled kernel (smc_gym.jit) and in pure Python."""
+    from smc_gym import jit
+
+    if not jit.available():
+        return {}
+    old = os.environ.get(jit.ENV_VAR)
+    out = {}
+    try:
+        for mode in ("on", "off"):
+            os.environ[jit.ENV_VAR] = mode
+            a, ra = single_rate(USV_ID, None, seconds, repeats, peer)
+            b, rb = single_rate(USV_ID, BASELINE[USV_ID], seconds, repeats, peer)
+            out[mode] = {"single": a, "single ratio": ra, "single+baseline": b, "single+baseline ratio": rb,
+                         "first step s": first_step_s(mode, repeats)}
+    finally:
+        if old is None:
+            os.environ.pop(jit.ENV_VAR, None)
+        else:
+            os.environ[jit.ENV_VAR] = old
+    return out
 
 
 def main(argv=None) -> int:
@@ -230,6 +304,8 @@ def main(argv=None) -> int:
     peer1 = peer_single(s, r)
     peers_vec = {n: peer_vector(n, s, r) for n in PEER_SIZES}
     peerN = peers_vec[1024]
+    # every figure below is paired with a peer run just before it (ratios robust to drift)
+    p1, pN = peer_single_run(), peer_vector_run(1024)
     rows = []
     envs = [e for e in (args.envs or smc_gym.ENVS) if e in smc_gym.ENVS]
     for env_id in envs:
@@ -240,31 +316,38 @@ def main(argv=None) -> int:
             continue
         pol = BASELINE[env_id]
         row = {"env": env_id, "baseline": pol}
-        row["single"] = single_rate(env_id, None, s, r)
-        row["single+baseline"] = single_rate(env_id, pol, s, r)
+        row["single"], row["single ratio"] = single_rate(env_id, None, s, r, p1)
+        row["single+baseline"], row["single+baseline ratio"] = single_rate(env_id, pol, s, r, p1)
         has_vec = gym.spec(env_id).vector_entry_point is not None
         for n in args.sizes:
             if has_vec:
-                row[f"N={n}"] = vector_rate(env_id, n, None, s, r)
-                row[f"N={n}+baseline"] = vector_rate(env_id, n, pol, s, r)
+                row[f"N={n}"], row[f"N={n} ratio"] = vector_rate(env_id, n, None, s, r, peer=pN)
+                row[f"N={n}+baseline"], row[f"N={n}+baseline ratio"] = vector_rate(env_id, n, pol, s, r, peer=pN)
         if has_vec and 1024 in args.sizes:
-            row["N=1024+baseline, per-env time"] = vector_rate(env_id, 1024, pol, s, r, share_time=False)
+            k = "N=1024+baseline, per-env time"
+            row[k], row[k + " ratio"] = vector_rate(env_id, 1024, pol, s, r, share_time=False, peer=pN)
         rows.append(row)
     usv_rows = []
     if args.envs is None or "usv_formation_v0" in (args.envs or []):
         for n in (2, 10):
             try:
-                usv_rows.append({"followers": n, "env": usv_parallel_rate(n, False, s, r),
-                                 "env+baseline": usv_parallel_rate(n, True, s, r)})
+                a, ra = usv_parallel_rate(n, False, s, r, p1)
+                b, rb = usv_parallel_rate(n, True, s, r, p1)
+                usv_rows.append({"followers": n, "env": a, "env ratio": ra, "env+baseline": b, "env+baseline ratio": rb})
             except Exception as exc:  # noqa: BLE001 - report and continue
                 usv_rows.append({"followers": n, "error": f"{type(exc).__name__}: {exc}"})
+    jits = jit_rows(s, r, p1) if USV_ID in envs else {}
+    from smc_gym import jit
+
     meta = {
         "date": time.strftime("%Y-%m-%d %H:%M:%S"),
         "python": platform.python_version(),
         "numpy": np.__version__,
         "gymnasium": gym.__version__,
         "smc_gym": smc_gym.__version__,
-        "machine": f"{platform.machine()}, {__import__('os').cpu_count()} cores",
+        "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+        "compiled kernels (smc_gym.jit)": (f"numba {__import__('numba').__version__}, SMC_GYM_JIT={jit.mode()}, "
+                                           f"used: {jit.enabled()}") if jit.available() else "numba not installed",
         "peer CartPole-v1 (gym.make) steps/s": peer1,
         **{f"peer CartPoleVectorEnv N={n} env-steps/s": v for n, v in peers_vec.items()},
     }
@@ -272,17 +355,17 @@ def main(argv=None) -> int:
     meta["machine factor (ANCHORS figure / this run's peer)"] = ", ".join(f"{k} {v:.2f}" for k, v in factors.items())
     lines = ["# smc-gym benchmark", "", f"Command: `python -m bench.bench_envs --seconds {s} --repeats {r}`", ""]
     lines += [f"- {k}: {v:,.0f}" if isinstance(v, float) else f"- {k}: {v}" for k, v in meta.items()]
-    lines += ["", "Single env through gym.make (steps/s; ratio to CartPole-v1 in the same run):", "",
+    lines += ["", "Single env through gym.make (steps/s; ratio to CartPole-v1 run just before each measurement):", "",
               "| env | fixed action | ratio | with baseline | ratio |", "| --- | ---: | ---: | ---: | ---: |"]
     for row in rows:
         if "error" in row:
             lines.append(f"| {row['env']} | error: {row['error']} | | | |")
             continue
         lines.append(
-            f"| {row['env']} | {row['single']:,.0f} | {row['single'] / peer1:.3f} | "
-            f"{row['single+baseline']:,.0f} | {row['single+baseline'] / peer1:.3f} |"
+            f"| {row['env']} | {row['single']:,.0f} | {row['single ratio']:.3f} | "
+            f"{row['single+baseline']:,.0f} | {row['single+baseline ratio']:.3f} |"
         )
-    lines += ["", "Native vector env (env-steps/s; ratio to CartPoleVectorEnv N=1024 in the same run):", "",
+    lines += ["", "Native vector env (env-steps/s; ratio to CartPoleVectorEnv N=1024 run just before each measurement):", "",
               "| env | " + " | ".join(f"N={n} | N={n} + baseline" for n in args.sizes) + " |",
               "| --- |" + " ---: |" * (2 * len(args.sizes))]
     for row in rows:
@@ -291,7 +374,7 @@ def main(argv=None) -> int:
         cells = []
         for n in args.sizes:
             a, b = row[f"N={n}"], row[f"N={n}+baseline"]
-            cells += [f"{a:,.0f} ({a / peerN:.3f})", f"{b:,.0f} ({b / peerN:.3f})"]
+            cells += [f"{a:,.0f} ({row[f'N={n} ratio']:.3f})", f"{b:,.0f} ({row[f'N={n}+baseline ratio']:.3f})"]
         lines.append(f"| {row['env']} | " + " | ".join(cells) + " |")
     if usv_rows:
         lines += ["", "PettingZoo USV parallel env (steps/s, one step = every follower; ratio to CartPole-v1):", "",
@@ -300,8 +383,8 @@ def main(argv=None) -> int:
             if "error" in u:
                 lines.append(f"| {u['followers']} | error: {u['error']} | | | |")
             else:
-                lines.append(f"| {u['followers']} | {u['env']:,.0f} | {u['env'] / peer1:.3f} | "
-                             f"{u['env+baseline']:,.0f} | {u['env+baseline'] / peer1:.3f} |")
+                lines.append(f"| {u['followers']} | {u['env']:,.0f} | {u['env ratio']:.3f} | "
+                             f"{u['env+baseline']:,.0f} | {u['env+baseline ratio']:.3f} |")
     stag = [row for row in rows if "N=1024+baseline, per-env time" in row]
     if stag:
         lines += ["", "N = 1024 + baseline when the envs' clocks differ (after unequal episode ends the hooks get",
@@ -309,13 +392,23 @@ def main(argv=None) -> int:
                   "| env | shared time | per-env time |", "| --- | ---: | ---: |"]
         for row in stag:
             a, b = row["N=1024+baseline"], row["N=1024+baseline, per-env time"]
-            lines.append(f"| {row['env']} | {a:,.0f} ({a / peerN:.3f}) | {b:,.0f} ({b / peerN:.3f}) |")
+            ra, rb = row["N=1024+baseline ratio"], row["N=1024+baseline, per-env time ratio"]
+            lines.append(f"| {row['env']} | {a:,.0f} ({ra:.3f}) | {b:,.0f} ({rb:.3f}) |")
+    if jits:
+        lines += ["", f"{USV_ID} single env, compiled kernel (SMC_GYM_JIT=on) vs pure Python (off), same floats;",
+                  "first step = a fresh process's import + make + reset + first step (kernels cached on disk):", "",
+                  "| path | fixed action | ratio | with baseline | ratio | first step (s) |",
+                  "| --- | ---: | ---: | ---: | ---: | ---: |"]
+        for mode, name in (("on", "compiled (numba)"), ("off", "pure Python")):
+            j = jits[mode]
+            lines.append(f"| {name} | {j['single']:,.0f} | {j['single ratio']:.3f} | {j['single+baseline']:,.0f} | "
+                         f"{j['single+baseline ratio']:.3f} | {j['first step s']:.2f} |")
     lines += ["", *target_lines(rows, peer1, peerN, factors)]
     text = "\n".join(lines) + "\n"
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
-    out.with_suffix(".json").write_text(json.dumps({"meta": meta, "rows": rows, "usv_parallel": usv_rows}, indent=2) + "\n")
+    out.with_suffix(".json").write_text(json.dumps({"meta": meta, "rows": rows, "usv_parallel": usv_rows, "usv_jit": jits}, indent=2) + "\n")
     print(text)
     return 0
 
