@@ -1,6 +1,6 @@
 """Steps per second of every smc_gym env next to gymnasium's CartPole-v1, measured in one run.
 
-    python -m bench.bench_envs [--seconds 1.0] [--out bench/results.md] [--envs ...]
+    python -m bench.bench_envs [--seconds 0.25] [--repeats 12] [--out bench/results.md] [--envs ...]
 
 For each env: single env through ``gym.make`` with a fixed action and with its paper
 baseline in the loop (the baseline's ``act`` counted), and the native vector env at
@@ -291,8 +291,8 @@ def jit_rows(seconds: float, repeats: int, peer) -> dict:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--seconds", type=float, default=1.0)
-    ap.add_argument("--repeats", type=int, default=3)
+    ap.add_argument("--seconds", type=float, default=0.25)
+    ap.add_argument("--repeats", type=int, default=12)
     ap.add_argument("--out", default="bench/results.md")
     ap.add_argument("--envs", nargs="*", default=None)
     ap.add_argument("--sizes", nargs="*", type=int, default=[1, 64, 1024])
