@@ -5,6 +5,8 @@ a batch). For speed the stage arithmetic is unrolled per state dimension: Python
 list comprehensions cost more than the arithmetic for a 4- or 6-state plant, so
 :func:`rk4` generates (once per dimension, cached) a function with one local variable per
 component. The arithmetic is the classical RK4 and is the same for floats and arrays.
+:func:`make_rk4_array` is the same RK4 over a 2-D float array, in a form numba compiles
+(the optional kernels of :mod:`smc_gym.jit`), giving the same floats.
 """
 
 from __future__ import annotations
