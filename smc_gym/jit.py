@@ -14,13 +14,19 @@ the same floats (tests check it bit for bit), so results never depend on the cho
 * ``on``: compiled, and an error if numba is missing.
 
 numba is imported only when a kernel is first built (``import smc_gym`` stays light), and
-kernels are cached on disk (``cache=True``), so only the first run on a machine compiles.
+kernels are cached on disk (``cache=True``), so only the first run on a machine compiles. numba
+checks a cached kernel against its own source file only, while a kernel inlines the functions it
+calls from other files (the plant's equations): so the cache lives in a folder named by a hash
+of every source the kernels compile (:func:`cache_dir`), and editing an equation recompiles.
 """
 
 from __future__ import annotations
 
+import functools
+import hashlib
 import importlib.util
 import os
+from pathlib import Path
 
 from smc_gym.errors import ConfigError
 
@@ -51,8 +57,39 @@ def enabled() -> bool:
     return available()
 
 
-def njit(fn):
-    """``numba.njit(cache=True)(fn)``: compiled lazily at its first call, cached on disk."""
-    import numba
+PACKAGE = Path(__file__).resolve().parent
+# every source a kernel compiles or inlines (smc_gym.dynamics.usv_kernel and what it calls)
+KERNEL_SOURCES = ("jit.py", "dynamics/*.py")
 
-    return numba.njit(cache=True)(fn)
+
+def sources_hash(paths) -> str:
+    """A short hash of the files' names and contents (order-independent)."""
+    h = hashlib.sha256()
+    for f in sorted(Path(p) for p in paths):
+        h.update(f.name.encode())
+        h.update(f.read_bytes())
+    return h.hexdigest()[:16]
+
+
+@functools.cache
+def cache_dir() -> str:
+    """numba's cache folder for smc-gym's kernels: ``$NUMBA_CACHE_DIR`` (or the user cache,
+    ``$XDG_CACHE_HOME`` or ``~/.cache``) / smc_gym / a hash of :data:`KERNEL_SOURCES`."""
+    files = [f for pat in KERNEL_SOURCES for f in PACKAGE.glob(pat)]
+    base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
+        os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "numba")
+    return os.path.join(base, "smc_gym", sources_hash(files))
+
+
+def njit(fn):
+    """``numba.njit(cache=True)(fn)``: compiled lazily at its first call, cached on disk in
+    :func:`cache_dir` (numba picks the cache folder when the dispatcher is made)."""
+    import numba
+    from numba.core import config
+
+    old = config.CACHE_DIR
+    config.CACHE_DIR = cache_dir()
+    try:
+        return numba.njit(cache=True)(fn)
+    finally:
+        config.CACHE_DIR = old

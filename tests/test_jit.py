@@ -62,6 +62,27 @@ def test_on_without_numba_is_a_clear_error(monkeypatch):
     assert usv_formation_v0.parallel_env().jit is False  # auto falls back to pure Python
 
 
+def test_cache_folder_follows_every_compiled_source(tmp_path, monkeypatch):
+    """numba checks a cached kernel against its own file only, but the USV kernel inlines the
+    plant's equations from usv.py: the cache folder is keyed by all the sources instead."""
+    a, b = tmp_path / "a.py", tmp_path / "b.py"
+    a.write_text("x = 1\n")
+    b.write_text("y = 2\n")
+    h0 = jit.sources_hash([a, b])
+    assert jit.sources_hash([b, a]) == h0
+    b.write_text("y = 3\n")
+    assert jit.sources_hash([a, b]) != h0
+    files = [f.relative_to(jit.PACKAGE).as_posix() for pat in jit.KERNEL_SOURCES for f in jit.PACKAGE.glob(pat)]
+    assert {"jit.py", "dynamics/usv.py", "dynamics/integrators.py", "dynamics/usv_kernel.py"} <= set(files)
+    jit.cache_dir.cache_clear()
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    try:
+        d = jit.cache_dir()
+        assert d.startswith(str(tmp_path)) and d.endswith(jit.sources_hash([jit.PACKAGE / f for f in files]))
+    finally:
+        jit.cache_dir.cache_clear()
+
+
 def test_import_does_not_import_numba():
     code = (
         "import sys, gymnasium as gym, smc_gym, agents; "
