@@ -9,9 +9,9 @@ N = 1, 64, 1024 with and without the batched baseline. The peers, in the same pr
 ``CartPoleVectorEnv`` at N = 1024. Timings are medians of ``--repeats`` timed runs of at
 least ``--seconds`` each; every run is preceded by a run of its peer, and a ratio is the median
 of those paired ratios (a machine whose speed drifts during the run, as shared cores do, still
-gives fair ratios). With numba installed (the ``fast``
-extra) the USV single env is also measured with its compiled kernel forced on and off, with the
-wall time of a fresh process's first step (:mod:`smc_gym.jit`).
+gives fair ratios). With numba installed (the ``fast`` extra) the USV single env is also
+measured with its compiled kernel forced on and off, with the wall time of a fresh process's
+first step (:mod:`smc_gym.jit`).
 """
 
 from __future__ import annotations

@@ -3,7 +3,7 @@
 smc-gym runs on its pure-Python/numpy code alone. Where one control step does too much
 float arithmetic for the interpreter (the USV env: 2 followers x 10 RK4 sub-steps of 1 ms,
 spec usv_formation.md section 3), a kernel compiled by numba from the *same* functions
-(:func:`smc_gym.dynamics.usv.deriv`, :func:`smc_gym.dynamics.integrators.rk4_array`)
+(:func:`smc_gym.dynamics.usv.deriv`, :func:`smc_gym.dynamics.integrators.make_rk4_array`)
 takes its place when numba is installed (``pip install "smc-gym[fast]"``). Both paths give
 the same floats (tests check it bit for bit), so results never depend on the choice.
 

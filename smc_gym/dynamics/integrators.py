@@ -57,7 +57,6 @@ def rk4(f: Deriv, t: float, x: Sequence, u: Sequence, dt: float, n_sub: int = 1)
     return _unrolled(len(x))(f, t, x, u, dt, n_sub)
 
 
-
 def make_rk4_array(f: Callable) -> Callable:
     """:func:`rk4` on 2-D float arrays, for a derivative ``f(t, x, u, q)`` of x's shape.
 

@@ -352,14 +352,14 @@ class USVFormationParallelEnv(ParallelEnv):
         [tau_u, tau_v, tau_r] per follower in ``possible_agents`` order (the single-agent view
         validates its stacked action once and calls this directly)."""
         t0 = self._t
-        cache = getattr(self._f, "cache", None)
-        if cache is not None:
-            cache.clear()  # tau_w at this step's stage times, shared by the followers
         self._k += 1
         t1 = self._k * self.dt
         if self._stepper is not None:  # compiled, same floats and checks
             x_new, acc, reason = self._stepper(t0, t1, self._x, us)
         else:
+            cache = getattr(self._f, "cache", None)
+            if cache is not None:
+                cache.clear()  # tau_w at this step's stage times, shared by the followers
             x_new = [rk4(self._f, t0, x, u, self.dt, self.substeps) for x, u in zip(self._x, us)]
             reason = None
             if not all(math.isfinite(v) for x in x_new for v in x):
