@@ -216,7 +216,7 @@ def test_divergence_ends_all_agents(monkeypatch):
     env = usv_formation_v0.parallel_env()
     obs0, _ = env.reset(seed=0)
     env.step({a: np.zeros(3) for a in env.agents})
-    last = {a: o.copy() for a, o in env._last_obs.items()}
+    last = {a: o.copy() for a, o in env._per_agent(env._last_obs).items()}
     env._f = lambda t, x, u: (float("nan"),) * 6
     obs, rew, term, trunc, infos = env.step({a: np.zeros(3) for a in env.agents})
     assert all(term.values()) and not any(trunc.values())

@@ -63,6 +63,18 @@ def validate_action(action: Any, low: np.ndarray, high: np.ndarray, env_id: str)
     return np.minimum(np.maximum(a, low), high)
 
 
+def action_list(action: Any, low: np.ndarray, high: np.ndarray, lo_list: list, hi_list: list, env_id: str) -> list:
+    """:func:`validate_action` as a list of floats, with a fast path for the common case (a
+    float64 array of the right shape): one ``tolist``, a finiteness pass and a clip in Python
+    (same floats as the numpy clip; ``lo_list``/``hi_list`` are ``low``/``high`` as lists)."""
+    if type(action) is np.ndarray and action.dtype == np.float64 and action.shape == low.shape:
+        u = action.tolist()
+        if not all(map(math.isfinite, u)):
+            raise InvalidActionError(f"{env_id}: action must be finite, got {u}")
+        return [lo if v < lo else (hi if v > hi else v) for v, lo, hi in zip(u, lo_list, hi_list)]
+    return validate_action(action, low, high, env_id).tolist()
+
+
 class SMCEnv(gym.Env):
     """Base class; see the module docstring. Subclasses set the class variables and hooks."""
 
@@ -211,14 +223,7 @@ class SMCEnv(gym.Env):
     def step(self, action):
         if not self._x:
             raise gym.error.ResetNeeded(f"{self.env_id}: call reset() before step()")
-        if type(action) is np.ndarray and action.dtype == np.float64 and action.shape == self._act_low.shape:
-            # fast path for the common case: a float64 array of the right shape
-            u = action.tolist()
-            if not all(map(math.isfinite, u)):
-                raise InvalidActionError(f"{self.env_id}: action must be finite, got {u}")
-            u = [lo if v < lo else (hi if v > hi else v) for v, lo, hi in zip(u, self._lo_list, self._hi_list)]
-        else:
-            u = validate_action(action, self._act_low, self._act_high, self.env_id).tolist()
+        u = action_list(action, self._act_low, self._act_high, self._lo_list, self._hi_list, self.env_id)
         t0 = self._t
         u, aux = self._actuate(u, t0, self._aux, self._ep, SCALAR)
         x_new = rk4(self._f, t0, self._x, u, self.dt, self.substeps)

@@ -35,6 +35,9 @@ STATE_BOUNDS = (1e5, 1e5, 1e6, 1e3, 1e3, 1e3)  # |x_i| above this -> diverged
 # observation layout (per agent), see the env card
 OWN = 9  # eta_i (3), etadot_i (3), a_i (3)
 SLOT = 12  # present, is_leader, w_ij, eta_j + E_ij (3), etadot_j (3), a_j (3)
+# per-agent info arrays and their sizes, in the order of the one buffer that holds them
+INFO_ARRAYS = (("state", 6), ("reference", 3), ("formation_error", 3), ("control", 3), ("disturbance", 6),
+               ("acceleration", 3))
 
 
 @dataclass(frozen=True)
@@ -265,6 +268,16 @@ class USVFormationParallelEnv(ParallelEnv):
         self._neigh = neigh
         self._weights = weights
         self._offsets = sc.offsets
+        # each agent's observation slots, fixed by the graph: (node j, w_ij, E_ij, is_leader),
+        # E_ij = E_iL - E_jL (E_iL for the leader), and the zero padding of its unused slots
+        self._plan = []
+        for i in range(n):
+            e_i = sc.offsets[i]
+            self._plan.append(tuple(
+                (j, w, tuple(e_i) if j == 0 else tuple(e_i[c] - sc.offsets[j - 1][c] for c in range(3)),
+                 1.0 if j == 0 else 0.0)
+                for j, w in zip(neigh[i], weights[i])))
+        self._pad = [[0.0] * (SLOT * (d_max - len(js))) for js in neigh]
         self.nominal = USVNominal(
             dyn.USVParams(), tuple(self.possible_agents), adj, sc.offsets, tuple(neigh), tuple(weights),
             d_max, _obs_size(d_max),
@@ -340,17 +353,29 @@ class USVFormationParallelEnv(ParallelEnv):
         self._last_obs = obs
         if self.render_mode is not None:
             self._history = [self._snapshot()]
-        return {a: o.copy() for a, o in obs.items()}, self._infos()
+        return self._per_agent(obs.copy()), self._infos()
 
     def step(self, actions: dict):
         if not self.agents:
             raise gym.error.ResetNeeded(f"{self.env_id}: no live agents; call reset() before step()")
-        return self._step(self._check_actions(actions))
+        agents = self.agents
+        obs, rewards, terminated, truncated, infos = self._step(self._check_actions(actions))
+        return (self._per_agent(obs), dict(zip(agents, rewards)), dict.fromkeys(agents, terminated),
+                dict.fromkeys(agents, truncated), infos)
+
+    def _per_agent(self, flat: np.ndarray) -> dict:
+        """{agent: its observation}, views of the flat array of all agents' observations."""
+        n = self.nominal.obs_size
+        return {a: flat[i * n:(i + 1) * n] for i, a in enumerate(self.possible_agents)}
 
     def _step(self, us: list[list[float]]):
         """One control step under already validated and clipped body-frame actions, one list
         [tau_u, tau_v, tau_r] per follower in ``possible_agents`` order (the single-agent view
-        validates its stacked action once and calls this directly)."""
+        validates its stacked action once and calls this directly).
+
+        Returns ``(obs, rewards, terminated, truncated, infos)``: every agent's observation in
+        one fresh flat array (agent order), the rewards as a list, the flags shared by all
+        agents and the per-agent info dicts (:meth:`_infos`)."""
         t0 = self._t
         self._k += 1
         t1 = self._k * self.dt
@@ -378,23 +403,14 @@ class USVFormationParallelEnv(ParallelEnv):
             for inf in infos.values():
                 inf["diverged"] = True
                 inf["termination"] = reason
-            agents, self.agents = self.agents, []
-            return (
-                {a: self._last_obs[a].copy() for a in agents},
-                dict.fromkeys(agents, 0.0),
-                dict.fromkeys(agents, True),
-                dict.fromkeys(agents, False),
-                infos,
-            )
+            self.agents = []
+            return self._last_obs.copy(), [0.0] * self.n_followers, True, False, infos
         self._x, self._u, self._acc, self._t = x_new, us, acc, t1
         self._update_leader()
         obs = self._observations()
         self._last_obs = obs
         rewards = self._rewards()
         truncated = self._k >= self.max_steps
-        agents = self.agents
-        terms = dict.fromkeys(agents, False)
-        truncs = dict.fromkeys(agents, truncated)
         infos = self._infos()
         if truncated:
             self.agents = []
@@ -402,7 +418,7 @@ class USVFormationParallelEnv(ParallelEnv):
             self._history.append(self._snapshot())
             if self.render_mode == "human":
                 self.render()
-        return {a: o.copy() for a, o in obs.items()}, rewards, terms, truncs, infos
+        return obs.copy(), rewards, False, truncated, infos
 
     def _check_actions(self, actions: Any) -> list[list[float]]:
         if not isinstance(actions, dict):
@@ -432,75 +448,85 @@ class USVFormationParallelEnv(ParallelEnv):
         r, rd, rdd = self._leader(t, SCALAR)
         self._lead = (r, rd, rdd, self._leader.jerk(t, SCALAR))
 
-    def _etadot(self, x: list) -> list:
-        c, s = math.cos(x[2]), math.sin(x[2])
-        return [c * x[3] - s * x[4], s * x[3] + c * x[4], x[5]]
+    def _observations(self) -> np.ndarray:
+        """Every agent's observation at t_k in one flat array (agent order; layout in the
+        class docstring), and each z_i (spec 2) into ``self._z``."""
+        lead = self._lead
+        nodes = [lead[:3]]  # (eta, etadot, a) of node j: 0 = the leader, j = follower j
+        for x, a in zip(self._x, self._acc):
+            c, s = math.cos(x[2]), math.sin(x[2])
+            nodes.append((x[:3], [c * x[3] - s * x[4], s * x[3] + c * x[4], x[5]], a))
+        tail = [*lead[3], self._t]
+        flat: list = []
+        zs = []
+        for i, plan in enumerate(self._plan):
+            eta, etad, a = nodes[i + 1]
+            flat += eta
+            flat += etad
+            flat += a
+            z0, z1, z2 = eta
+            for j, w, e, is_leader in plan:
+                eta_j, etad_j, a_j = nodes[j]
+                p0, p1, p2 = eta_j[0] + e[0], eta_j[1] + e[1], eta_j[2] + e[2]
+                z0, z1, z2 = z0 - w * p0, z1 - w * p1, z2 - w * p2
+                flat += (1.0, is_leader, w, p0, p1, p2)
+                flat += etad_j
+                flat += a_j
+            flat += self._pad[i]
+            flat += tail
+            zs.append([z0, z1, z2])
+        self._z = zs
+        return np.array(flat, dtype=np.float64)
 
-    def _node(self, j: int, etad: list) -> tuple:
-        """(eta, etadot, a) of node j (0 = leader)."""
-        if j == 0:
-            return self._lead[0], self._lead[1], self._lead[2]
-        x = self._x[j - 1]
-        return x[:3], etad[j - 1], self._acc[j - 1]
-
-    def _observations(self) -> dict:
-        etad = [self._etadot(x) for x in self._x]
-        d_max = self.nominal.max_in_degree
-        t, jerk = self._t, self._lead[3]
-        out = {}
-        self._z = []
-        for i, agent in enumerate(self.possible_agents):
-            x = self._x[i]
-            o = x[:3] + etad[i] + list(self._acc[i])
-            e_i = self._offsets[i]
-            z = list(x[:3])
-            for j, w in zip(self._neigh[i], self._weights[i]):
-                eta_j, etad_j, a_j = self._node(j, etad)
-                e_ij = e_i if j == 0 else [e_i[c] - self._offsets[j - 1][c] for c in range(3)]
-                p = [eta_j[c] + e_ij[c] for c in range(3)]
-                z = [z[c] - w * p[c] for c in range(3)]
-                o += [1.0, 1.0 if j == 0 else 0.0, w] + p + list(etad_j) + list(a_j)
-            o += [0.0] * (SLOT * (d_max - len(self._neigh[i])))
-            o += list(jerk) + [t]
-            self._z.append(z)
-            out[agent] = np.array(o, dtype=np.float64)
+    def _rewards(self) -> list:
+        """Per agent: -dt [sum_c (z_c / zs_c)^2 + 0.01 sum_c (tau_c / tau_max_c)^2] (class docstring)."""
+        s0, s1, s2 = Z_SCALE
+        h0, h1, h2 = TAU_MAX
+        dt = self.dt
+        out = []
+        for z, u in zip(self._z, self._u):
+            ez = (z[0] / s0) ** 2 + (z[1] / s1) ** 2 + (z[2] / s2) ** 2
+            eu = (u[0] / h0) ** 2 + (u[1] / h1) ** 2 + (u[2] / h2) ** 2
+            out.append(float(-dt * (ez + EFFORT_WEIGHT * eu)))
         return out
-
-    def _rewards(self) -> dict:
-        out = {}
-        for i, agent in enumerate(self.possible_agents):
-            z, u = self._z[i], self._u[i]
-            ez = sum((z[c] / Z_SCALE[c]) ** 2 for c in range(3))
-            eu = sum((u[c] / TAU_MAX[c]) ** 2 for c in range(3))
-            out[agent] = float(-self.dt * (ez + EFFORT_WEIGHT * eu))
-        return out
-
-    def _disturbance(self, x: list) -> list:
-        ds = self._ep.disturbance_scale
-        tw = dyn.tau_w(self._t, SCALAR)
-        dd = dyn.delta_d(x[3], x[4], x[5], self._ep.deltad_mode, SCALAR)
-        return [ds * v for v in tw] + [ds * v for v in dd]
 
     def _infos(self) -> dict:
+        """Per-agent info dicts. Their arrays (:data:`INFO_ARRAYS`) are views of one fresh
+        float64 buffer laid out key by key over the agents (state of usv_1, usv_2, ..., then
+        reference, ...): ``self._stacked`` holds one view per key over all agents, which the
+        single-agent view hands out as its concatenated arrays."""
         eta_l = self._lead[0]
+        ds, mode = self._ep.disturbance_scale, self._ep.deltad_mode
+        tw = [ds * v for v in dyn.tau_w(self._t, SCALAR)]  # the same for every follower
+        state: list = []
+        ref: list = []
+        zs: list = []
+        us: list = []
+        dist: list = []
+        acc: list = []
+        for x, off, z, u, a in zip(self._x, self._offsets, self._z, self._u, self._acc):
+            state += x
+            ref += (eta_l[0] + off[0], eta_l[1] + off[1], eta_l[2] + off[2])
+            zs += z
+            us += u
+            dist += tw
+            dist += [ds * v for v in dyn.delta_d(x[3], x[4], x[5], mode, SCALAR)]
+            acc += a
+        flat = np.array(state + ref + zs + us + dist + acc, dtype=np.float64)
+        n = self.n_followers
+        stacked, k = {}, 0
+        for key, size in INFO_ARRAYS:
+            stacked[key] = flat[k:k + size * n]
+            k += size * n
+        self._stacked = stacked
         out = {}
         for i, agent in enumerate(self.possible_agents):
-            x, off = self._x[i], self._offsets[i]
-            # one float64 buffer per agent, handed out as views: state (6), reference (3),
-            # formation_error (3), control (3), disturbance (6), acceleration (3)
-            flat = np.array([*x, eta_l[0] + off[0], eta_l[1] + off[1], eta_l[2] + off[2], *self._z[i], *self._u[i],
-                             *self._disturbance(x), *self._acc[i]], dtype=np.float64)
-            out[agent] = {
-                "t": self._t,
-                "state": flat[0:6],
-                "reference": flat[6:9],
-                "formation_error": flat[9:12],
-                "control": flat[12:15],
-                "disturbance": flat[15:21],
-                "acceleration": flat[21:24],
-                "disturbance_scale": self._ep.disturbance_scale,
-                "diverged": False,
-            }
+            inf = {"t": self._t}
+            for key, size in INFO_ARRAYS:
+                inf[key] = stacked[key][size * i:size * (i + 1)]
+            inf["disturbance_scale"] = ds
+            inf["diverged"] = False
+            out[agent] = inf
         return out
 
     def state(self) -> np.ndarray:

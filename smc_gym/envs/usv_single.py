@@ -8,11 +8,9 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from smc_gym.envs.base import validate_action
-from smc_gym.envs.usv_formation import USVFormationParallelEnv
+from smc_gym.envs.base import action_list
+from smc_gym.envs.usv_formation import INFO_ARRAYS, USVFormationParallelEnv
 from smc_gym.errors import InvalidActionError
-
-_STACKED = ("state", "reference", "formation_error", "control", "disturbance", "acceleration")
 
 
 class USVFormationGymEnv(gym.Env):
@@ -48,7 +46,8 @@ class USVFormationGymEnv(gym.Env):
 
     ``t``, ``diverged``, and the per-agent arrays concatenated in agent order: ``state``
     (6N), ``reference`` (3N), ``formation_error`` (3N), ``control`` (3N), ``disturbance``
-    (6N), ``acceleration`` (3N); ``agents``: the per-agent info dicts.
+    (6N), ``acceleration`` (3N); ``agents``: the per-agent info dicts, whose arrays are views
+    of those (one fresh buffer per step).
 
     ## Arguments
 
@@ -74,6 +73,7 @@ class USVFormationGymEnv(gym.Env):
         self.n_obs = self.par.nominal.obs_size
         high = np.tile(self.par._act_high, self.n_followers)
         self._act_low, self._act_high = -high, high
+        self._lo_list, self._hi_list = (-high).tolist(), high.tolist()
         self.action_space = spaces.Box(-high, high, dtype=np.float64)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.n_obs * self.n_followers,), dtype=np.float64)
 
@@ -99,34 +99,31 @@ class USVFormationGymEnv(gym.Env):
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
-        obs, infos = self.par.reset(seed=seed, options=options)
+        _, infos = self.par.reset(seed=seed, options=options)
         self._np_random = self.par.np_random  # one random stream: the parallel env's
-        return self._cat(obs), self._stack(infos)
+        return self.par._last_obs.copy(), self._stack(infos)
 
     def step(self, action):
         if not self.par.agents:
             raise gym.error.ResetNeeded(f"{self.env_id}: call reset() before step()")
         try:
-            a = validate_action(action, self._act_low, self._act_high, self.env_id)
+            u = action_list(action, self._act_low, self._act_high, self._lo_list, self._hi_list, self.env_id)
         except InvalidActionError as exc:
             raise InvalidActionError(
                 f"{exc} (expected the {self.n_followers} followers' body-frame [tau_u, tau_v, tau_r] stacked in the "
                 f"order {self.agents})"
             ) from None
-        u = a.tolist()  # validated and clipped above: the parallel env need not check it again
-        obs, rew, terms, truncs, infos = self.par._step([u[3 * i:3 * i + 3] for i in range(self.n_followers)])
-        terminated = any(terms.values())
-        truncated = any(truncs.values()) and not terminated
-        return self._cat(obs), float(sum(rew.values())), terminated, truncated, self._stack(infos)
-
-    def _cat(self, obs: dict) -> np.ndarray:
-        return np.concatenate([obs[a] for a in self.agents])
+        # validated and clipped above: the parallel env need not check it again
+        obs, rew, terminated, truncated, infos = self.par._step([u[3 * i:3 * i + 3] for i in range(self.n_followers)])
+        return obs, float(sum(rew)), terminated, truncated and not terminated, self._stack(infos)
 
     def _stack(self, infos: dict) -> dict:
+        """The per-agent infos concatenated in agent order: the parallel env keeps each array
+        of all agents as one view (``_stacked``) of the buffer the per-agent arrays view."""
         first = infos[self.agents[0]]
-        out: dict[str, Any] = {"t": first["t"], "diverged": any(infos[a]["diverged"] for a in self.agents)}
-        for k in _STACKED:
-            out[k] = np.concatenate([infos[a][k] for a in self.agents])
+        out: dict[str, Any] = {"t": first["t"], "diverged": first["diverged"]}
+        for k, _ in INFO_ARRAYS:
+            out[k] = self.par._stacked[k]
         out["disturbance_scale"] = first["disturbance_scale"]
         if "termination" in first:
             out["termination"] = first["termination"]
