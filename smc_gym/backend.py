@@ -9,6 +9,10 @@ Hot code (plant right-hand sides, measurement models, controllers) is written ov
 
 ``sig(x, a, xp)`` is the signed power ``sign(x) |x|^a`` with ``sign(0) = 0``, used for every
 fractional power of a signed quantity (never ``x ** (p/q)``, which is NaN for x < 0).
+
+A third backend exists only inside compiled kernels: :func:`smc_gym.jit.float_backend`, the
+functions of ``SCALAR`` compiled by numba, with which numba compiles backend-generic code
+as it stands (``xp.scalar`` tells the float backends from ``ARRAY``).
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ def _clip_scalar(x: float, lo: float, hi: float) -> float:
 
 SCALAR = SimpleNamespace(
     name="scalar",
+    scalar=True,
     sin=math.sin,
     cos=math.cos,
     tan=math.tan,
@@ -47,6 +52,7 @@ SCALAR = SimpleNamespace(
 
 ARRAY = SimpleNamespace(
     name="array",
+    scalar=False,
     sin=np.sin,
     cos=np.cos,
     tan=np.tan,
@@ -71,7 +77,7 @@ def sig(x, a: float, xp=SCALAR):
     value bit for bit (negation and multiplication by 1.0 are exact), a NaN stays NaN, and
     it costs a third of the generic form (it runs up to a dozen times per control step).
     """
-    if xp is SCALAR:
+    if xp.scalar:  # a flag, not ``xp is SCALAR``: numba compiles this with a compiled float backend
         if a == 0.0:
             return 1.0 if x > 0.0 else (-1.0 if x < 0.0 else x * 0.0)
         if x > 0.0:

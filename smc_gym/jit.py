@@ -25,8 +25,10 @@ from __future__ import annotations
 import functools
 import hashlib
 import importlib.util
+import math
 import os
 from pathlib import Path
+from types import FunctionType, ModuleType
 
 from smc_gym.errors import ConfigError
 
@@ -58,8 +60,9 @@ def enabled() -> bool:
 
 
 PACKAGE = Path(__file__).resolve().parent
-# every source a kernel compiles or inlines (smc_gym.dynamics.usv_kernel and what it calls)
-KERNEL_SOURCES = ("jit.py", "dynamics/*.py")
+# every source a kernel compiles or inlines (smc_gym.dynamics.usv_kernel, agents.usv.kernel and
+# what they call), relative to the folder holding the smc_gym and agents packages
+KERNEL_SOURCES = ("smc_gym/jit.py", "smc_gym/backend.py", "smc_gym/dynamics/*.py", "agents/usv/*.py")
 
 
 def sources_hash(paths) -> str:
@@ -75,7 +78,7 @@ def sources_hash(paths) -> str:
 def cache_dir() -> str:
     """numba's cache folder for smc-gym's kernels: ``$NUMBA_CACHE_DIR`` (or the user cache,
     ``$XDG_CACHE_HOME`` or ``~/.cache``) / smc_gym / a hash of :data:`KERNEL_SOURCES`."""
-    files = [f for pat in KERNEL_SOURCES for f in PACKAGE.glob(pat)]
+    files = [f for pat in KERNEL_SOURCES for f in PACKAGE.parent.glob(pat)]
     base = os.environ.get("NUMBA_CACHE_DIR") or os.path.join(
         os.environ.get("XDG_CACHE_HOME") or os.path.join(os.path.expanduser("~"), ".cache"), "numba")
     return os.path.join(base, "smc_gym", sources_hash(files))
@@ -93,3 +96,108 @@ def njit(fn):
         return numba.njit(cache=True)(fn)
     finally:
         config.CACHE_DIR = old
+
+
+def compiled_copies(funcs, env: dict | None = None) -> dict:
+    """Compile plain-Python functions as they stand: ``{name: compiled function}``.
+
+    Each function is copied (same code) with its own globals overlaid by ``env`` and by the
+    compiled copies, so calls between the given functions, and to names that ``env`` maps
+    (a module of compiled copies, :func:`float_backend`, ...), stay compiled; numba reads
+    those globals when it first compiles. The originals are untouched and stay the one copy
+    of their equations.
+    """
+    env = dict(env or {})
+    out, spaces = {}, []
+    for f in funcs:
+        g = dict(f.__globals__)
+        spaces.append(g)
+        out[f.__name__] = njit(FunctionType(f.__code__, g, f.__name__, f.__defaults__, f.__closure__))
+    for g in spaces:
+        g.update(env)
+        g.update(out)
+    return out
+
+
+def compiled_module(module, names, env: dict | None = None) -> ModuleType:
+    """A module holding :func:`compiled_copies` of ``module``'s functions ``names``, for code
+    that calls them as ``module.name(...)`` (numba resolves a module's attributes)."""
+    mod = ModuleType(module.__name__ + "[compiled]")
+    for name, fn in compiled_copies([getattr(module, n) for n in names], env).items():
+        setattr(mod, name, fn)
+    return mod
+
+
+# backend.SCALAR's functions in a form numba can call through a tuple (builtins need a body)
+def _sin(x):
+    return math.sin(x)
+
+
+def _cos(x):
+    return math.cos(x)
+
+
+def _tan(x):
+    return math.tan(x)
+
+
+def _sqrt(x):
+    return math.sqrt(x)
+
+
+def _exp(x):
+    return math.exp(x)
+
+
+def _log(x):
+    return math.log(x)
+
+
+def _log1p(x):
+    return math.log1p(x)
+
+
+def _tanh(x):
+    return math.tanh(x)
+
+
+def _atan2(y, x):
+    return math.atan2(y, x)
+
+
+def _abs(x):
+    return abs(x)
+
+
+def _minimum(a, b):
+    return min(a, b)
+
+
+def _maximum(a, b):
+    return max(a, b)
+
+
+@functools.cache
+def float_backend() -> ModuleType:
+    """backend.SCALAR compiled: a module with its names (``xp.sin``, ``xp.clip``, ...,
+    ``xp.scalar`` True) whose functions are numba's, the same math and the same
+    ``_sign_scalar``/``_clip_scalar`` code, passed as ``xp`` by compiled callers.
+
+    A module, not a tuple: numba resolves a module's attributes when it compiles, so a kernel
+    that passes it on stays cacheable (a tuple of compiled functions would be a run-time
+    value holding Python objects, which numba neither caches nor types quickly).
+    """
+    from smc_gym import backend
+
+    fns = {"sin": _sin, "cos": _cos, "tan": _tan, "sqrt": _sqrt, "exp": _exp, "log": _log, "log1p": _log1p,
+           "tanh": _tanh, "atan2": _atan2, "abs": _abs, "sign": backend._sign_scalar, "clip": backend._clip_scalar,
+           "minimum": _minimum, "maximum": _maximum}
+    missing = set(vars(backend.SCALAR)) - set(fns) - {"name", "scalar"}
+    if missing:  # a function added to SCALAR must be added here too
+        raise RuntimeError(f"float_backend lacks {sorted(missing)}")
+    compiled = compiled_copies(list(fns.values()))
+    mod = ModuleType("smc_gym.jit.float_backend")
+    mod.scalar = True
+    for k, f in fns.items():
+        setattr(mod, k, compiled[f.__name__])
+    return mod

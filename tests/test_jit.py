@@ -72,13 +72,16 @@ def test_cache_folder_follows_every_compiled_source(tmp_path, monkeypatch):
     assert jit.sources_hash([b, a]) == h0
     b.write_text("y = 3\n")
     assert jit.sources_hash([a, b]) != h0
-    files = [f.relative_to(jit.PACKAGE).as_posix() for pat in jit.KERNEL_SOURCES for f in jit.PACKAGE.glob(pat)]
-    assert {"jit.py", "dynamics/usv.py", "dynamics/integrators.py", "dynamics/usv_kernel.py"} <= set(files)
+    root = jit.PACKAGE.parent
+    files = [f.relative_to(root).as_posix() for pat in jit.KERNEL_SOURCES for f in root.glob(pat)]
+    assert {"smc_gym/jit.py", "smc_gym/backend.py", "smc_gym/dynamics/usv.py", "smc_gym/dynamics/integrators.py",
+            "smc_gym/dynamics/usv_kernel.py", "agents/usv/asofntsmc.py", "agents/usv/common.py",
+            "agents/usv/kernel.py"} <= set(files)
     jit.cache_dir.cache_clear()
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     try:
         d = jit.cache_dir()
-        assert d.startswith(str(tmp_path)) and d.endswith(jit.sources_hash([jit.PACKAGE / f for f in files]))
+        assert d.startswith(str(tmp_path)) and d.endswith(jit.sources_hash([root / f for f in files]))
     finally:
         jit.cache_dir.cache_clear()
 
@@ -99,6 +102,7 @@ def _episode(monkeypatch, mode: str, steps: int, **kwargs):
     env = gym.make("smc_gym/USVFormation-v0", **kwargs)
     assert env.unwrapped.par.jit is (mode == "on")
     pol = agents.make_policy("usv/asofntsmc", env)
+    assert all((p._kernel is not None) is (mode == "on") for p in pol.policies)  # the law is compiled too
     rows = []
     for seed in (0, 7):
         obs, info = env.reset(seed=seed)
@@ -120,7 +124,8 @@ def _episode(monkeypatch, mode: str, steps: int, **kwargs):
 )
 def test_compiled_step_equals_python_bit_for_bit(monkeypatch, kwargs):
     """Observations, rewards, flags, states, accelerations: identical floats, under the
-    baseline in the loop (its actions depend on every float of the observation)."""
+    baseline in the loop (compiled with the env; its actions depend on every float of the
+    observation)."""
     a = _episode(monkeypatch, "on", 300, **kwargs)
     b = _episode(monkeypatch, "off", 300, **kwargs)
     assert len(a) == len(b)
@@ -142,7 +147,7 @@ def test_compiled_divergence_checks_match_python(monkeypatch, what):
             env._x[1][4] = float("nan")
         else:
             env._x[0][3] = 1.5e3  # surge speed beyond STATE_BOUNDS (1e3 m/s)
-        last = {a: o.copy() for a, o in env._last_obs.items()}
+        last = {a: o.copy() for a, o in env._per_agent(env._last_obs).items()}
         obs, rew, term, trunc, infos = env.step({a: np.full(3, 10.0) for a in env.agents})
         assert all(term.values()) and env.agents == []
         for a in obs:
@@ -168,3 +173,31 @@ def test_kernel_stepper_on_lists():
     for x, u, a in zip(want, us, acc):
         xd = f(0.58, x, u)
         assert a == dyn.accel(math.cos(x[2]), math.sin(x[2]), xd[3:6], x[3:6])
+
+
+@needs_numba
+@pytest.mark.parametrize("name, gains", [("usv/asofntsmc", {}), ("usv/asontsmc", {}),
+                                          ("usv/asofntsmc", {"anti_windup": False, "K1": (3, 2, 1)})])
+def test_compiled_law_equals_python_law_bit_for_bit(monkeypatch, name, gains):
+    """The follower law compiled as it stands (agents.usv.kernel) returns the Python law's
+    floats on random observations and states: every sign of s1, s1dot, s2 (the sig branches),
+    zero components, saturated and unsaturated taubar, gains at and below their caps."""
+    from smc_gym.backend import SCALAR
+
+    monkeypatch.setenv(jit.ENV_VAR, "on")
+    env = gym.make("smc_gym/USVFormation-v0")
+    env.reset(seed=0)
+    pol = agents.make_policy(name, env, **gains).policies[0]
+    assert pol._kernel is not None
+    rng = np.random.default_rng(11)
+    n = env.unwrapped.nominal.obs_size
+    for k in range(300):
+        o = rng.normal(scale=[3.0] * 9 + [1.0] * (n - 9))
+        if k % 7 == 0:
+            o[rng.integers(0, n, size=5)] = 0.0
+        st = np.concatenate([rng.normal(scale=3000.0, size=3), rng.uniform(0.0, 6.0, size=3), [k % 2],
+                             rng.normal(size=len(pol.initial_state()) - 7)])
+        u_py, s_py = pol.law(o.tolist(), st.tolist(), SCALAR)
+        u_c, s_c = pol._kernel(o, st)
+        np.testing.assert_array_equal(u_c, np.array(u_py))
+        np.testing.assert_array_equal(s_c, np.array(s_py))

@@ -16,13 +16,16 @@ matters): tau_k = clip(R^T taubar_k); taubar_(k+1) = taubar_k + dt (tau_eq + tau
 anti-windup taubar_(k+1) <- R clip(R^T taubar_(k+1)); bh_(k+1) = clip(bh_k + dt bhdot, 0, bh_max).
 Internal states: taubar (3), bh (3), a started flag, the previous a_j of every slot (3 each).
 ASONTSMC (spec 6.2) is the same law with K2 = 0 (:mod:`agents.usv.asontsmc`).
+
+:func:`law` is a pure function over components; on one env with numba installed it runs
+compiled as it stands (:mod:`agents.usv.kernel`, same floats).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 
-from agents.usv.common import USVPolicy
+from agents.usv.common import USVPolicy, generalized_errors, parse
 from smc_gym.backend import sig
 from smc_gym.dynamics import usv as dyn
 
@@ -42,77 +45,84 @@ class ASOFNTSMCGains:
     anti_windup: bool = True  # [C]
 
 
+def follower_law(o, st, g, p, dt, tmax, n_slots, j_idx, xp):
+    """One follower's ASOFNTSMC step (module docstring): ``(tau_k, states_(k+1))``.
+
+    ``o``: its observation components, ``st``: the states of :meth:`ASOFNTSMC.initial_state`,
+    ``g``: the gains (attributes of :class:`ASOFNTSMCGains`), ``p``: the nominal vessel model
+    (attributes of :class:`~smc_gym.dynamics.usv.USVParams`), ``dt`` the control period (s),
+    ``tmax`` the actuator limits (N, N, N m), ``n_slots``/``j_idx`` the observation layout.
+    """
+    K1, K2, K3 = g.K1, g.K2, g.K3
+    ab, gh = g.a / g.b, g.g / g.h
+    tb = st[0:3]
+    bh = st[3:6]
+    started = st[6]
+    aprev = st[7:]
+    eta, etad, a, slots, jL = parse(o, n_slots, j_idx)
+    z, zd, zdd, sa = generalized_errors(eta, etad, a, slots)
+    # neighbour jerks: the leader's is broadcast, a follower's is a backward difference
+    sj = [0.0 * eta[0]] * 3
+    for k, (pres, lead, w, _, _, A) in enumerate(slots):
+        Ap = aprev[3 * k:3 * k + 3]
+        for c in range(3):
+            jf = started * (A[c] - Ap[c]) / dt
+            sj[c] = sj[c] + w * (lead * jL[c] + (1.0 - lead) * pres * jf)
+    a_next = [slots[k][5][c] for k in range(n_slots) for c in range(3)]
+
+    s1 = [zd[c] + K1[c] * z[c] for c in range(3)]
+    s1d = [zdd[c] + K1[c] * zd[c] for c in range(3)]
+    s2 = [s1[c] + K2[c] * sig(s1[c], gh, xp) + K3[c] * sig(s1d[c], ab, xp) for c in range(3)]
+
+    psi = eta[2]
+    cs, sn = xp.cos(psi), xp.sin(psi)
+    nu = dyn.rot_t(cs, sn, etad)
+    r = nu[2]
+    N = dyn.n_eta(p, cs, sn, nu)
+    Nd = dyn.n_eta_dot(p, cs, sn, nu, a)
+    X = [tb[c] - N[c] for c in range(3)]
+    mix = dyn.m_eta_inv_mul(p, cs, sn, X)
+    mdx = dyn.m_eta_inv_dot_mul(p, cs, sn, r, X)
+    inner = [
+        -K1[c] * mix[c] - mdx[c] + K1[c] * sa[c] + sj[c]
+        - (g.b / g.a) / K3[c] * (1.0 + gh * K2[c] * xp.abs(s1[c]) ** (gh - 1.0)) * sig(s1d[c], 2.0 - ab, xp)
+        for c in range(3)
+    ]
+    # switching part: one M_eta product for both terms
+    nv2 = etad[0] * etad[0] + etad[1] * etad[1] + etad[2] * etad[2]
+    nrm = xp.sqrt(nv2)
+    q1 = nrm * nrm  # ||nu|| ||etadot|| (equal norms)
+    q2 = q1 * nrm
+    bq = bh[0] + bh[1] * q1 + bh[2] * q2
+    inner = [inner[c] - bq * xp.sign(s2[c]) for c in range(3)]
+    tdot = dyn.m_eta_mul(p, cs, sn, inner)
+    tdot = [tdot[c] + Nd[c] for c in range(3)]
+
+    # applied action from the state before the update (step 1)
+    body = dyn.rot_t(cs, sn, tb)
+    u = [xp.clip(body[c], -tmax[c], tmax[c]) for c in range(3)]
+    # steps 3-4: Euler, anti-windup in the body frame
+    tb_new = [tb[c] + dt * tdot[c] for c in range(3)]
+    if g.anti_windup:
+        bn = dyn.rot_t(cs, sn, tb_new)
+        tb_new = dyn.rot(cs, sn, [xp.clip(bn[c], -tmax[c], tmax[c]) for c in range(3)])
+    # step 5: projected adaptation
+    kappa = K3[0] * xp.abs(s1d[0]) ** (ab - 1.0) * xp.abs(s2[0])
+    kappa = kappa + K3[1] * xp.abs(s1d[1]) ** (ab - 1.0) * xp.abs(s2[1])
+    kappa = kappa + K3[2] * xp.abs(s1d[2]) ** (ab - 1.0) * xp.abs(s2[2])
+    qs = (1.0, q1, q2)
+    bh_new = [xp.clip(bh[k] + dt * ab * g.phi[k] * kappa * qs[k], 0.0, g.bh_max[k]) for k in range(3)]
+    return u, tb_new + bh_new + [started * 0.0 + 1.0] + a_next
+
+
 class ASOFNTSMC(USVPolicy):
     name = "usv/asofntsmc"
     gains_cls = ASOFNTSMCGains
+    kernel_law = staticmethod(follower_law)  # compiled on one env when numba is installed
 
     def initial_state(self):
         g = self.gains
         return [0.0, 0.0, 0.0] + [float(v) for v in g.bh0] + [0.0] + [0.0] * (3 * self.n_slots)
 
     def law(self, o, st, xp):
-        g, p, dt = self.gains, self.p, self.dt
-        K1, K2, K3 = g.K1, g.K2, g.K3
-        ab, gh = g.a / g.b, g.g / g.h
-        tb = st[0:3]
-        bh = st[3:6]
-        started = st[6]
-        aprev = st[7:]
-        eta, etad, a, slots, jL = self.parse(o)
-        z, zd, zdd, sa = self.generalized_errors(eta, etad, a, slots)
-        # neighbour jerks: the leader's is broadcast, a follower's is a backward difference
-        sj = [0.0 * eta[0]] * 3
-        a_next = []
-        for k, (pres, lead, w, _, _, A) in enumerate(slots):
-            Ap = aprev[3 * k:3 * k + 3]
-            for c in range(3):
-                jf = started * (A[c] - Ap[c]) / dt
-                sj[c] = sj[c] + w * (lead * jL[c] + (1.0 - lead) * pres * jf)
-            a_next += [A[0], A[1], A[2]]
-
-        s1 = [zd[c] + K1[c] * z[c] for c in range(3)]
-        s1d = [zdd[c] + K1[c] * zd[c] for c in range(3)]
-        s2 = [s1[c] + K2[c] * sig(s1[c], gh, xp) + K3[c] * sig(s1d[c], ab, xp) for c in range(3)]
-
-        psi = eta[2]
-        cs, sn = xp.cos(psi), xp.sin(psi)
-        nu = dyn.rot_t(cs, sn, etad)
-        r = nu[2]
-        N = dyn.n_eta(p, cs, sn, nu)
-        Nd = dyn.n_eta_dot(p, cs, sn, nu, a)
-        X = [tb[c] - N[c] for c in range(3)]
-        mix = dyn.m_eta_inv_mul(p, cs, sn, X)
-        mdx = dyn.m_eta_inv_dot_mul(p, cs, sn, r, X)
-        inner = []
-        for c in range(3):
-            fr = (g.b / g.a) / K3[c] * (1.0 + gh * K2[c] * xp.abs(s1[c]) ** (gh - 1.0)) * sig(s1d[c], 2.0 - ab, xp)
-            inner.append(-K1[c] * mix[c] - mdx[c] + K1[c] * sa[c] + sj[c] - fr)
-        # switching part: one M_eta product for both terms
-        nv2 = etad[0] * etad[0] + etad[1] * etad[1] + etad[2] * etad[2]
-        nrm = xp.sqrt(nv2)
-        q1 = nrm * nrm  # ||nu|| ||etadot|| (equal norms)
-        q2 = q1 * nrm
-        bq = bh[0] + bh[1] * q1 + bh[2] * q2
-        for c in range(3):
-            inner[c] = inner[c] - bq * xp.sign(s2[c])
-        tdot = dyn.m_eta_mul(p, cs, sn, inner)
-        tdot = [tdot[c] + Nd[c] for c in range(3)]
-
-        # applied action from the state before the update (step 1)
-        tmax = self.tau_max
-        body = dyn.rot_t(cs, sn, tb)
-        u = [xp.clip(body[c], -tmax[c], tmax[c]) for c in range(3)]
-        # steps 3-4: Euler, anti-windup in the body frame
-        tb_new = [tb[c] + dt * tdot[c] for c in range(3)]
-        if g.anti_windup:
-            bn = dyn.rot_t(cs, sn, tb_new)
-            tb_new = dyn.rot(cs, sn, [xp.clip(bn[c], -tmax[c], tmax[c]) for c in range(3)])
-        # step 5: projected adaptation
-        kappa = K3[0] * xp.abs(s1d[0]) ** (ab - 1.0) * xp.abs(s2[0])
-        kappa = kappa + K3[1] * xp.abs(s1d[1]) ** (ab - 1.0) * xp.abs(s2[1])
-        kappa = kappa + K3[2] * xp.abs(s1d[2]) ** (ab - 1.0) * xp.abs(s2[2])
-        qs = (1.0, q1, q2)
-        bh_new = [
-            xp.clip(bh[k] + dt * ab * g.phi[k] * kappa * qs[k], 0.0, g.bh_max[k]) for k in range(3)
-        ]
-        return u, tb_new + bh_new + [started * 0.0 + 1.0] + a_next
+        return follower_law(o, st, self.gains, self.p, self.dt, self.tau_max, self.n_slots, self.j_idx, xp)

@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import ComponentPolicy, env_facts
+from smc_gym import jit
 from smc_gym.backend import ARRAY, SCALAR
 from smc_gym.errors import check_keys
 
@@ -38,10 +39,36 @@ def is_parallel(env: Any) -> bool:
     return callable(getattr(env, "action_space", None)) and hasattr(env, "possible_agents")
 
 
+# ----------------------------------------------------- pure pieces shared by the follower laws
+def parse(o, n_slots: int, j_idx: int):
+    """(eta, etadot, a, slots, jerk_L) of one agent's observation (layout of the env card):
+    slots = [(present, is_leader, w, P, V, A)] for its ``n_slots`` slots, jerk_L at ``j_idx``."""
+    eta, etad, a = o[0:3], o[3:6], o[6:9]
+    slots = []
+    for k in range(n_slots):
+        b = OWN + SLOT * k
+        slots.append((o[b], o[b + 1], o[b + 2], o[b + 3:b + 6], o[b + 6:b + 9], o[b + 9:b + 12]))
+    return eta, etad, a, slots, o[j_idx:j_idx + 3]
+
+
+def generalized_errors(eta, etad, a, slots):
+    """z, zdot, zddot (spec 2) and SA = sum_j w_ij a_j."""
+    z, zd, sa = list(eta), list(etad), [0.0 * eta[0]] * 3
+    for _, _, w, P, V, A in slots:
+        z = [z[c] - w * P[c] for c in range(3)]
+        zd = [zd[c] - w * V[c] for c in range(3)]
+        sa = [sa[c] + w * A[c] for c in range(3)]
+    zdd = [a[c] - sa[c] for c in range(3)]
+    return z, zd, zdd, sa
+
+
 class USVPolicy(ComponentPolicy):
     """Base of the follower controllers: one instance per agent."""
 
     gains_cls: type = object
+    # a pure law ``f(o, st, gains, vessel, dt, tau_max, n_slots, j_idx, xp) -> (tau, st')``: on
+    # one env with numba installed it runs compiled as it stands (agents.usv.kernel)
+    kernel_law = None
 
     @classmethod
     def build(cls, env: Any, agent: str | None = None, **kwargs: Any):
@@ -71,6 +98,17 @@ class USVPolicy(ComponentPolicy):
         self.j_idx = self.nominal.jerk_index
         self.state: list = []
         self.reset()
+        self._kernel = None
+        if self.num_envs is None and self.kernel_law is not None and jit.enabled():
+            from agents.usv import kernel  # imports numba: only when enabled
+
+            self._kernel = kernel.make_act(self)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        if self._kernel is None:
+            return super().act(obs)
+        u, self.state = self._kernel(obs, self.state)  # compiled law, same floats
+        return u
 
     def reset(self, indices: Any = None) -> None:
         """Reset all internal states, or those of the selected envs of a batch.
@@ -85,25 +123,10 @@ class USVPolicy(ComponentPolicy):
 
     # ------------------------------------------------------------ observation parsing
     def parse(self, o):
-        """(eta, etadot, a, slots, jerk_L): slots = [(present, is_leader, w, P, V, A)] per slot."""
-        eta, etad, a = o[0:3], o[3:6], o[6:9]
-        slots = []
-        for k in range(self.n_slots):
-            b = OWN + SLOT * k
-            slots.append((o[b], o[b + 1], o[b + 2], o[b + 3:b + 6], o[b + 6:b + 9], o[b + 9:b + 12]))
-        j = self.j_idx
-        return eta, etad, a, slots, o[j:j + 3]
+        """:func:`parse` with this agent's layout."""
+        return parse(o, self.n_slots, self.j_idx)
 
-    @staticmethod
-    def generalized_errors(eta, etad, a, slots):
-        """z, zdot, zddot (spec 2) and SA = sum_j w_ij a_j."""
-        z, zd, sa = list(eta), list(etad), [0.0 * eta[0]] * 3
-        for _, _, w, P, V, A in slots:
-            z = [z[c] - w * P[c] for c in range(3)]
-            zd = [zd[c] - w * V[c] for c in range(3)]
-            sa = [sa[c] + w * A[c] for c in range(3)]
-        zdd = [a[c] - sa[c] for c in range(3)]
-        return z, zd, zdd, sa
+    generalized_errors = staticmethod(generalized_errors)
 
 
 class StackedPolicy:
