@@ -9,6 +9,9 @@ components (floats for one env, ``(N,)`` arrays for a batch, see :mod:`smc_gym.b
 
 It may use only what the environment observes, the nominal model (``env.nominal``) and the
 control period (``env.dt``); never the true parameters or disturbances.
+
+A law written as a module-level pure function can also run compiled on one env when numba
+is installed (``kernel_law``, :mod:`agents.compiled`), with the same floats.
 """
 
 from __future__ import annotations
@@ -18,8 +21,11 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
+from smc_gym import jit
 from smc_gym.backend import ARRAY, SCALAR
 from smc_gym.errors import check_keys
+
+_PENDING = object()  # ComponentPolicy._kernel before compiled() has looked
 
 
 @runtime_checkable
@@ -46,6 +52,10 @@ class ComponentPolicy:
     name: str = ""
     gains_cls: type | None = None  # the frozen gains dataclass (paper values as defaults)
     nominal_cls: type | None = None  # the nominal-model class this controller is written for
+    # a pure ``law(o, st, *kernel_args(), xp) -> (u, st')`` that ``law`` calls: on one env with
+    # numba installed it runs compiled as it stands (agents.compiled)
+    kernel_law = None
+    _kernel = _PENDING  # compiled() replaces it per instance
 
     @classmethod
     def build(cls, env: Any, **kwargs: Any):
@@ -66,11 +76,31 @@ class ComponentPolicy:
         self.state: list = []
         self.reset()
 
+    def compiled(self):
+        """The compiled law ``(obs, state) -> (u, state')`` this policy runs, or None (a batch,
+        no ``kernel_law``, or numba off: :func:`smc_gym.jit.enabled`). Built at the first call
+        (after a subclass's ``__init__`` has set what ``kernel_args`` reads)."""
+        if self._kernel is _PENDING:
+            self._kernel = None
+            if self.num_envs is None and self.kernel_law is not None and jit.enabled():
+                from agents import compiled  # imports numba: only when enabled
+
+                self._kernel = compiled.make_act(self)
+        return self._kernel
+
     # -------------------------------------------------------------- written by subclasses
     def initial_state(self) -> list[float]:
         return []
 
     def law(self, o, s, xp):  # pragma: no cover - abstract
+        raise NotImplementedError
+
+    def kernel_env(self) -> dict:  # pragma: no cover - with kernel_law
+        """The compiled names ``kernel_law``'s globals refer to."""
+        raise NotImplementedError
+
+    def kernel_args(self) -> tuple:  # pragma: no cover - with kernel_law
+        """``kernel_law``'s arguments after ``(o, st)`` and before ``xp``."""
         raise NotImplementedError
 
     # ------------------------------------------------------------------------- interface
@@ -90,6 +120,10 @@ class ComponentPolicy:
             self.state = state
 
     def act(self, obs: np.ndarray) -> np.ndarray:
+        kernel = self._kernel if self._kernel is not _PENDING else self.compiled()
+        if kernel is not None:
+            u, self.state = kernel(obs, self.state)  # the compiled law, same floats
+            return u
         if self.num_envs is None:
             u, self.state = self.law(np.asarray(obs, dtype=np.float64).tolist(), self.state, SCALAR)
             return np.array(u, dtype=np.float64)

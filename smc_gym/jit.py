@@ -60,9 +60,10 @@ def enabled() -> bool:
 
 
 PACKAGE = Path(__file__).resolve().parent
-# every source a kernel compiles or inlines (smc_gym.dynamics.usv_kernel, agents.usv.kernel and
-# what they call), relative to the folder holding the smc_gym and agents packages
-KERNEL_SOURCES = ("smc_gym/jit.py", "smc_gym/backend.py", "smc_gym/dynamics/*.py", "agents/usv/*.py")
+# every source a kernel compiles or inlines (smc_gym.dynamics.usv_kernel, agents.compiled with the
+# laws and helpers it compiles), relative to the folder holding the smc_gym and agents packages
+KERNEL_SOURCES = ("smc_gym/jit.py", "smc_gym/backend.py", "smc_gym/dynamics/*.py", "agents/*.py", "agents/usv/*.py",
+                  "agents/hover/*.py")
 
 
 def sources_hash(paths) -> str:
@@ -117,6 +118,14 @@ def compiled_copies(funcs, env: dict | None = None) -> dict:
         g.update(env)
         g.update(out)
     return out
+
+
+def renamed(fn, name: str):
+    """A copy of ``fn`` (same code, globals and closure) under another name: numba caches a
+    kernel by its function's name and source line, so two kernels made from the same code
+    (e.g. one closure factory) need names of their own."""
+    code = fn.__code__.replace(co_name=name, co_qualname=name)
+    return FunctionType(code, fn.__globals__, name, fn.__defaults__, fn.__closure__)
 
 
 def compiled_module(module, names, env: dict | None = None) -> ModuleType:

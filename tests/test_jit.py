@@ -1,5 +1,6 @@
-"""The optional compiled USV step (smc_gym.jit, smc_gym.dynamics.usv_kernel) gives the same
-floats, checks and errors as the pure-Python path; without numba nothing changes."""
+"""The optional compiled kernels (smc_gym.jit: the USV and hover plant steps, the USV and
+hover laws through agents.compiled) give the same floats, checks and errors as the
+pure-Python path; without numba nothing changes."""
 
 from __future__ import annotations
 
@@ -76,7 +77,8 @@ def test_cache_folder_follows_every_compiled_source(tmp_path, monkeypatch):
     files = [f.relative_to(root).as_posix() for pat in jit.KERNEL_SOURCES for f in root.glob(pat)]
     assert {"smc_gym/jit.py", "smc_gym/backend.py", "smc_gym/dynamics/usv.py", "smc_gym/dynamics/integrators.py",
             "smc_gym/dynamics/usv_kernel.py", "agents/usv/asofntsmc.py", "agents/usv/common.py",
-            "agents/usv/kernel.py"} <= set(files)
+            "agents/usv/kernel.py", "agents/compiled.py", "agents/hover/common.py", "agents/hover/kernel.py",
+            "smc_gym/dynamics/hover.py", "smc_gym/dynamics/hover_kernel.py"} <= set(files)
     jit.cache_dir.cache_clear()
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     try:
@@ -102,7 +104,7 @@ def _episode(monkeypatch, mode: str, steps: int, **kwargs):
     env = gym.make("smc_gym/USVFormation-v0", **kwargs)
     assert env.unwrapped.par.jit is (mode == "on")
     pol = agents.make_policy("usv/asofntsmc", env)
-    assert all((p._kernel is not None) is (mode == "on") for p in pol.policies)  # the law is compiled too
+    assert all((p.compiled() is not None) is (mode == "on") for p in pol.policies)  # the law is compiled too
     rows = []
     for seed in (0, 7):
         obs, info = env.reset(seed=seed)
@@ -188,7 +190,7 @@ def test_compiled_law_equals_python_law_bit_for_bit(monkeypatch, name, gains):
     env = gym.make("smc_gym/USVFormation-v0")
     env.reset(seed=0)
     pol = agents.make_policy(name, env, **gains).policies[0]
-    assert pol._kernel is not None
+    assert pol.compiled() is not None
     rng = np.random.default_rng(11)
     n = env.unwrapped.nominal.obs_size
     for k in range(300):
@@ -198,6 +200,40 @@ def test_compiled_law_equals_python_law_bit_for_bit(monkeypatch, name, gains):
         st = np.concatenate([rng.normal(scale=3000.0, size=3), rng.uniform(0.0, 6.0, size=3), [k % 2],
                              rng.normal(size=len(pol.initial_state()) - 7)])
         u_py, s_py = pol.law(o.tolist(), st.tolist(), SCALAR)
-        u_c, s_c = pol._kernel(o, st)
+        u_c, s_c = pol.compiled()(o, st)
         np.testing.assert_array_equal(u_c, np.array(u_py))
         np.testing.assert_array_equal(s_c, np.array(s_py))
+
+
+@needs_numba
+@pytest.mark.parametrize(
+    "scenario, kwargs, name",
+    [
+        ("hover_track", {}, "hover/mstw"),
+        ("hover_mass_manual", {}, "hover/mstw"),  # fixed pushes, the mass attached at 15 s
+        ("hover_motor_off", {"action_mode": "voltage"}, "hover/stw"),
+        ("hover_train", {"motor_tau": 0.05}, "hover/mstw"),  # random pushes, inertia, scale; motor lag
+    ],
+)
+def test_hover_compiled_step_and_law_equal_python_bit_for_bit(monkeypatch, scenario, kwargs, name):
+    """The compiled hover RK4 (smc_gym.dynamics.hover_kernel) and the compiled MSTW/STW law
+    (agents.hover.kernel) give the pure-Python floats: observations, rewards, flags, states,
+    disturbances and controls over 2000 steps with the baseline in the loop."""
+    runs = []
+    for mode in ("on", "off"):
+        monkeypatch.setenv(jit.ENV_VAR, mode)
+        env = gym.make("smc_gym/QuanserHover3DOF-v0", scenario=scenario, **kwargs)
+        pol = agents.make_policy(name, env)
+        obs, _ = env.reset(seed=3)
+        assert (env.unwrapped._stepper is not None) is (mode == "on")
+        assert (pol.compiled() is not None) is (mode == "on")
+        rows = [obs]
+        for _ in range(2000):
+            obs, r, te, tr, info = env.step(pol.act(obs))
+            rows += [obs, np.array([r, te, tr]), info["state"], info["disturbance"], info["control"]]
+            if te or tr:
+                break
+        runs.append(rows)
+    assert len(runs[0]) == len(runs[1]) > 1000
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a, b)

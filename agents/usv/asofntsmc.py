@@ -18,7 +18,7 @@ Internal states: taubar (3), bh (3), a started flag, the previous a_j of every s
 ASONTSMC (spec 6.2) is the same law with K2 = 0 (:mod:`agents.usv.asontsmc`).
 
 :func:`law` is a pure function over components; on one env with numba installed it runs
-compiled as it stands (:mod:`agents.usv.kernel`, same floats).
+compiled as it stands (:mod:`agents.compiled`, :mod:`agents.usv.kernel`; same floats).
 """
 
 from __future__ import annotations
@@ -102,17 +102,18 @@ def follower_law(o, st, g, p, dt, tmax, n_slots, j_idx, xp):
     body = dyn.rot_t(cs, sn, tb)
     u = [xp.clip(body[c], -tmax[c], tmax[c]) for c in range(3)]
     # steps 3-4: Euler, anti-windup in the body frame
-    tb_new = [tb[c] + dt * tdot[c] for c in range(3)]
+    tb_new = (tb[0] + dt * tdot[0], tb[1] + dt * tdot[1], tb[2] + dt * tdot[2])
     if g.anti_windup:
         bn = dyn.rot_t(cs, sn, tb_new)
-        tb_new = dyn.rot(cs, sn, [xp.clip(bn[c], -tmax[c], tmax[c]) for c in range(3)])
+        tb_new = dyn.rot(cs, sn, (xp.clip(bn[0], -tmax[0], tmax[0]), xp.clip(bn[1], -tmax[1], tmax[1]),
+                                  xp.clip(bn[2], -tmax[2], tmax[2])))
     # step 5: projected adaptation
     kappa = K3[0] * xp.abs(s1d[0]) ** (ab - 1.0) * xp.abs(s2[0])
     kappa = kappa + K3[1] * xp.abs(s1d[1]) ** (ab - 1.0) * xp.abs(s2[1])
     kappa = kappa + K3[2] * xp.abs(s1d[2]) ** (ab - 1.0) * xp.abs(s2[2])
     qs = (1.0, q1, q2)
     bh_new = [xp.clip(bh[k] + dt * ab * g.phi[k] * kappa * qs[k], 0.0, g.bh_max[k]) for k in range(3)]
-    return u, tb_new + bh_new + [started * 0.0 + 1.0] + a_next
+    return u, [tb_new[0], tb_new[1], tb_new[2]] + bh_new + [started * 0.0 + 1.0] + a_next
 
 
 class ASOFNTSMC(USVPolicy):

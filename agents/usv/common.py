@@ -18,7 +18,6 @@ from typing import Any
 import numpy as np
 
 from agents.base import ComponentPolicy, env_facts
-from smc_gym import jit
 from smc_gym.backend import ARRAY, SCALAR
 from smc_gym.errors import check_keys
 
@@ -66,9 +65,6 @@ class USVPolicy(ComponentPolicy):
     """Base of the follower controllers: one instance per agent."""
 
     gains_cls: type = object
-    # a pure law ``f(o, st, gains, vessel, dt, tau_max, n_slots, j_idx, xp) -> (tau, st')``: on
-    # one env with numba installed it runs compiled as it stands (agents.usv.kernel)
-    kernel_law = None
 
     @classmethod
     def build(cls, env: Any, agent: str | None = None, **kwargs: Any):
@@ -98,17 +94,17 @@ class USVPolicy(ComponentPolicy):
         self.j_idx = self.nominal.jerk_index
         self.state: list = []
         self.reset()
-        self._kernel = None
-        if self.num_envs is None and self.kernel_law is not None and jit.enabled():
-            from agents.usv import kernel  # imports numba: only when enabled
 
-            self._kernel = kernel.make_act(self)
+    # a kernel_law's arguments: f(o, st, gains, vessel, dt, tau_max, n_slots, j_idx, xp)
+    def kernel_env(self) -> dict:
+        from agents.usv import kernel
 
-    def act(self, obs: np.ndarray) -> np.ndarray:
-        if self._kernel is None:
-            return super().act(obs)
-        u, self.state = self._kernel(obs, self.state)  # compiled law, same floats
-        return u
+        return kernel.env()
+
+    def kernel_args(self) -> tuple:
+        from agents.usv import kernel
+
+        return kernel.args(self)
 
     def reset(self, indices: Any = None) -> None:
         """Reset all internal states, or those of the selected envs of a batch.

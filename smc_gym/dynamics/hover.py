@@ -194,6 +194,36 @@ def rhs(x, tau, gext, Jxx, Jyy, Jzz, magl=0.0, m22_printed=0.0, xp=SCALAR) -> tu
     )
 
 
+def plant_deriv(t, x, tau, mass_on, q, xp=SCALAR) -> tuple:
+    """The env's plant: :func:`rhs` with the step's added-mass decision and the pushes.
+
+    ``tau``: body torque (N m); ``mass_on``: 1.0 while the added mass is attached (decided
+    once per step, spec 4.3), else 0.0; ``q`` = :func:`plant_constants`. Gamma_ext(t) is the
+    pushes (:func:`pulse_torque`, evaluated at the stage time t) plus the constant bias. With
+    ``mass_on = 0`` the inertias and gravity term are exactly those without a mass.
+    """
+    Jx, Jy, Jz, dJ, magl, m22p, b0, b1, b2, pushes, width, t0, c0, s0, ar, ap, ay = q
+    if pushes:
+        p = pulse_torque(t, t0, c0, s0, ar, ap, ay, width, xp)
+        g = (p[0] + b0, p[1] + b1, p[2] + b2)
+    else:
+        g = (b0, b1, b2)
+    return rhs(x, tau, g, Jx, Jy + mass_on * dJ, Jz + mass_on * dJ, mass_on * magl, m22p, xp)
+
+
+def plant_constants(Jxx, Jyy, Jzz, dJ, magl, m22_printed, gext, pushes, width, t0, c0, s0, a_roll, a_pitch,
+                    a_yaw) -> tuple:
+    """The flat constants ``q`` of :func:`plant_deriv`: true inertias (kg m^2), the added
+    mass's inertia dJ (kg m^2) and gravity scale magl (N m), the M22 reading, the constant
+    Gamma_ext bias (3, N m), the pushes flag, the pulse width (s) and the pulses as
+    :func:`pulse_torque` takes them (floats, or ``(N,)`` arrays for a batch); one dummy
+    pulse when there are none, so that compiled code never sees an empty sequence."""
+    pulses = (t0, c0, s0, a_roll, a_pitch, a_yaw)
+    if len(t0) == 0:
+        pulses = ((0.0,),) * 6
+    return (Jxx, Jyy, Jzz, dJ, magl, m22_printed, gext[0], gext[1], gext[2], pushes, width, *pulses)
+
+
 def rhs_body_rate(x, tau, gext, Jxx, Jyy, Jzz, magl=0.0, xp=SCALAR) -> tuple:
     """The same dynamics in body rates (exact M only; spec 3.1, for the identity test).
 
@@ -243,7 +273,7 @@ def pulse_torque(t, t0, c0, s0, a_roll, a_pitch, a_yaw, width=1.0, xp=SCALAR) ->
     cos of t serve every pulse; ``a_*`` are the signed pulse amplitudes per axis (N m).
     """
     w = math.pi / width
-    if xp is SCALAR:
+    if xp.scalar:
         # one env: t is a float, so the inactive pulses can be skipped (same values as below)
         g1 = g2 = g3 = 0.0
         S = None

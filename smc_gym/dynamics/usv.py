@@ -19,7 +19,8 @@ Inertial-frame nominal model used by the controllers (paper eq. 4-5; restored in
     Ndot = R [ r S n(nu) + J_n(nu) nudot ],   nudot = R^T etaddot - r S nu
 
 Every function is written over components with a backend ``xp`` (floats, or ``(N,)`` arrays:
-one entry per follower and/or per env of a batch); vectors are lists of 3 components.
+one entry per follower and/or per env of a batch); vectors are sequences of 3 components
+(the helpers return tuples: numba keeps those on the stack when it compiles a law).
 """
 
 from __future__ import annotations
@@ -195,55 +196,55 @@ def accel(c, s, nudot, nu) -> list:
 
 
 # ------------------------------------------------------- small vector helpers (components)
-def rot(c, s, w) -> list:
+def rot(c, s, w) -> tuple:
     """R(psi) w."""
-    return [c * w[0] - s * w[1], s * w[0] + c * w[1], w[2]]
+    return (c * w[0] - s * w[1], s * w[0] + c * w[1], w[2])
 
 
-def rot_t(c, s, w) -> list:
+def rot_t(c, s, w) -> tuple:
     """R(psi)^T w."""
-    return [c * w[0] + s * w[1], -s * w[0] + c * w[1], w[2]]
+    return (c * w[0] + s * w[1], -s * w[0] + c * w[1], w[2])
 
 
-def m_mul(p: USVParams, w) -> list:
+def m_mul(p: USVParams, w) -> tuple:
     """M w."""
-    return [p.m11 * w[0], p.m22 * w[1] + p.m23 * w[2], p.m32 * w[1] + p.m33 * w[2]]
+    return (p.m11 * w[0], p.m22 * w[1] + p.m23 * w[2], p.m32 * w[1] + p.m33 * w[2])
 
 
-def minv_mul(p: USVParams, w) -> list:
+def minv_mul(p: USVParams, w) -> tuple:
     """M^-1 w."""
     idet = 1.0 / p.det
-    return [w[0] / p.m11, (p.m33 * w[1] - p.m23 * w[2]) * idet, (p.m22 * w[2] - p.m32 * w[1]) * idet]
+    return (w[0] / p.m11, (p.m33 * w[1] - p.m23 * w[2]) * idet, (p.m22 * w[2] - p.m32 * w[1]) * idet)
 
 
-def s_mul(w) -> list:
+def s_mul(w) -> tuple:
     """S w = [-w1, w0, 0]."""
-    return [-w[1], w[0], w[0] * 0.0]
+    return (-w[1], w[0], w[0] * 0.0)
 
 
-def c_mul(p: USVParams, nu, w) -> list:
+def c_mul(p: USVParams, nu, w) -> tuple:
     """C(nu) w (Fossen form, spec 3)."""
     c13 = -p.m22 * nu[1] - 0.5 * (p.m23 + p.m32) * nu[2]
     c23 = p.m11 * nu[0]
-    return [c13 * w[2], c23 * w[2], -c13 * w[0] - c23 * w[1]]
+    return (c13 * w[2], c23 * w[2], -c13 * w[0] - c23 * w[1])
 
 
-def dbar_mul(p: USVParams, w) -> list:
+def dbar_mul(p: USVParams, w) -> tuple:
     """Dbar w."""
-    return [p.d11 * w[0], p.d22 * w[1] + p.d23 * w[2], p.d32 * w[1] + p.d33 * w[2]]
+    return (p.d11 * w[0], p.d22 * w[1] + p.d23 * w[2], p.d32 * w[1] + p.d33 * w[2])
 
 
 # ------------------------------------------------------- inertial-frame nominal model
-def n_body(p: USVParams, nu) -> list:
+def n_body(p: USVParams, nu) -> tuple:
     """n(nu) = (C(nu) + Dbar - r M S) nu, so that N(eta, etadot) = R n(nu) (N, N, N m)."""
     cn = c_mul(p, nu, nu)
     dn = dbar_mul(p, nu)
     ms = m_mul(p, s_mul(nu))
     r = nu[2]
-    return [cn[0] + dn[0] - r * ms[0], cn[1] + dn[1] - r * ms[1], cn[2] + dn[2] - r * ms[2]]
+    return (cn[0] + dn[0] - r * ms[0], cn[1] + dn[1] - r * ms[1], cn[2] + dn[2] - r * ms[2])
 
 
-def jn_mul(p: USVParams, nu, w) -> list:
+def jn_mul(p: USVParams, nu, w) -> tuple:
     """J_n(nu) w, the directional derivative of n: C(nu) w + C(w) nu + Dbar w - r M S w - w_r M S nu."""
     a = c_mul(p, nu, w)
     b = c_mul(p, w, nu)
@@ -251,20 +252,21 @@ def jn_mul(p: USVParams, nu, w) -> list:
     e = m_mul(p, s_mul(w))
     f = m_mul(p, s_mul(nu))
     r, wr = nu[2], w[2]
-    return [a[i] + b[i] + d[i] - r * e[i] - wr * f[i] for i in range(3)]
+    return (a[0] + b[0] + d[0] - r * e[0] - wr * f[0], a[1] + b[1] + d[1] - r * e[1] - wr * f[1],
+            a[2] + b[2] + d[2] - r * e[2] - wr * f[2])
 
 
-def m_eta_mul(p: USVParams, c, s, w) -> list:
+def m_eta_mul(p: USVParams, c, s, w) -> tuple:
     """M_eta w = R M R^T w."""
     return rot(c, s, m_mul(p, rot_t(c, s, w)))
 
 
-def m_eta_inv_mul(p: USVParams, c, s, w) -> list:
+def m_eta_inv_mul(p: USVParams, c, s, w) -> tuple:
     """M_eta^-1 w = R M^-1 R^T w."""
     return rot(c, s, minv_mul(p, rot_t(c, s, w)))
 
 
-def m_eta_inv_dot_mul(p: USVParams, c, s, r, w) -> list:
+def m_eta_inv_dot_mul(p: USVParams, c, s, r, w) -> tuple:
     """(d/dt M_eta^-1) w = r R (S M^-1 - M^-1 S) R^T w."""
     q = rot_t(c, s, w)
     a = s_mul(minv_mul(p, q))
@@ -272,12 +274,12 @@ def m_eta_inv_dot_mul(p: USVParams, c, s, r, w) -> list:
     return rot(c, s, [r * (a[0] - b[0]), r * (a[1] - b[1]), r * (a[2] - b[2])])
 
 
-def n_eta(p: USVParams, c, s, nu) -> list:
+def n_eta(p: USVParams, c, s, nu) -> tuple:
     """N(eta, etadot) = C_eta etadot + Dbar_eta etadot = R n(nu)."""
     return rot(c, s, n_body(p, nu))
 
 
-def n_eta_dot(p: USVParams, c, s, nu, etaddot) -> list:
+def n_eta_dot(p: USVParams, c, s, nu, etaddot) -> tuple:
     """dN/dt = R [ r S n(nu) + J_n(nu) nudot ] with nudot = R^T etaddot - r S nu."""
     r = nu[2]
     q = rot_t(c, s, etaddot)

@@ -159,6 +159,11 @@ class SMCEnv(gym.Env):
         """
         raise NotImplementedError
 
+    def _make_stepper(self, ep):
+        """Optional compiled RK4 of the plant, ``step(t0, x, u) -> x(t0 + dt)`` (a list), the
+        same floats as ``rk4(self._f, ...)``; None (the default) integrates in Python."""
+        return None
+
     def _init_aux(self, x, ep, noise, xp) -> list:
         """Sensor/filter states after the measurement at t_0 (noise: this step's draws)."""
         return []
@@ -206,6 +211,7 @@ class SMCEnv(gym.Env):
         self._ref_obj = sc.reference.sample(rng)
         self._ep = self._sample_params(rng)
         self._f = self._deriv_fn(self._ep, SCALAR)
+        self._stepper = self._make_stepper(self._ep)
         self._noise_block = None
         self._noise_i = 0
         self._k = 0
@@ -226,7 +232,10 @@ class SMCEnv(gym.Env):
         u = action_list(action, self._act_low, self._act_high, self._lo_list, self._hi_list, self.env_id)
         t0 = self._t
         u, aux = self._actuate(u, t0, self._aux, self._ep, SCALAR)
-        x_new = rk4(self._f, t0, self._x, u, self.dt, self.substeps)
+        if self._stepper is None:
+            x_new = rk4(self._f, t0, self._x, u, self.dt, self.substeps)
+        else:  # compiled, same floats (smc_gym.jit)
+            x_new = self._stepper(t0, self._x, u)
         self._k += 1
         t1 = self._k * self.dt
         # one pass: a NaN fails every comparison, so this also catches non-finite states

@@ -7,6 +7,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from smc_gym import jit
 from smc_gym.backend import SCALAR
 from smc_gym.config import Param
 from smc_gym.disturbances.sensors import quantize
@@ -295,36 +296,27 @@ class QuanserHoverEnv(SMCEnv):
         p = hv.pulse_torque(t, ep.push_t0, ep.push_c, ep.push_s, ep.push_roll, ep.push_pitch, ep.push_yaw, PULSE_WIDTH, xp)
         return [p[0] + g0, p[1] + g1, p[2] + g2]
 
+    def _plant_constants(self, ep) -> tuple:
+        """The episode's :func:`~smc_gym.dynamics.hover.plant_constants`."""
+        push = self.cfg["pushes"]
+        return hv.plant_constants(ep.Jxx, ep.Jyy, ep.Jzz, self._dJ, self._magl, self._nominal.m22_printed, ep.gext, push,
+                                  PULSE_WIDTH, *((ep.push_t0, ep.push_c, ep.push_s, ep.push_roll, ep.push_pitch,
+                                                  ep.push_yaw) if push else ((),) * 6))
+
     def _deriv_fn(self, ep, xp):
-        rhs = hv.rhs
-        Jx, Jy, Jz = ep.Jxx, ep.Jyy, ep.Jzz
-        dJ, magl, m22p = self._dJ, self._magl, self._nominal.m22_printed
-        has_mass = self.cfg["mass_time"] is not None
-        if self.cfg["pushes"]:
-            pulse = hv.pulse_torque
-            t0, c0, s0, ar, ap, ay = ep.push_t0, ep.push_c, ep.push_s, ep.push_roll, ep.push_pitch, ep.push_yaw
-            b0, b1, b2 = ep.gext
+        plant, q = hv.plant_deriv, self._plant_constants(ep)
 
-            def f(t, x, u):
-                on = u.mass_on
-                p = pulse(t, t0, c0, s0, ar, ap, ay, PULSE_WIDTH, xp)
-                g = (p[0] + b0, p[1] + b1, p[2] + b2)
-                return rhs(x, u, g, Jx, Jy + on * dJ, Jz + on * dJ, on * magl, m22p, xp)
-
-            return f
-        g = ep.gext
-        if has_mass:
-
-            def f(t, x, u):
-                on = u.mass_on
-                return rhs(x, u, g, Jx, Jy + on * dJ, Jz + on * dJ, on * magl, m22p, xp)
-
-            return f
-
-        def f(t, x, u):
-            return rhs(x, u, g, Jx, Jy, Jz, 0.0, m22p, xp)
+        def f(t, x, u):  # u: the PlantInput of _actuate (torques + the step's mass decision)
+            return plant(t, x, u, u.mass_on, q, xp)
 
         return f
+
+    def _make_stepper(self, ep):
+        if not jit.enabled():
+            return None
+        from smc_gym.dynamics import hover_kernel  # imports numba: only when enabled
+
+        return hover_kernel.make_stepper(self._plant_constants(ep), self.dt, self.substeps)
 
     def _actuate(self, u, t, aux, ep, xp):
         """Allocation, voltage clip, motor event and lag, decided once at t_k (spec 3.3, 4.2, 4.6).

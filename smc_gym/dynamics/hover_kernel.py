@@ -1,0 +1,63 @@
+"""Compiled hover plant step (numba): RK4 of :func:`smc_gym.dynamics.hover.plant_deriv`.
+
+Imported only when :func:`smc_gym.jit.enabled` (numba installed, ``SMC_GYM_JIT`` not
+``off``). Nothing here restates the plant: numba compiles :func:`~smc_gym.dynamics.hover.
+plant_deriv`, :func:`~smc_gym.dynamics.hover.rhs` and :func:`~smc_gym.dynamics.hover.
+pulse_torque` as they stand (:func:`smc_gym.jit.compiled_copies`, with the compiled float
+backend) and the RK4 of :func:`smc_gym.dynamics.integrators.make_rk4_array`; this module
+glues them. Same floats as the pure-Python path (``tests/test_jit.py``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from smc_gym import jit
+from smc_gym.dynamics import hover
+from smc_gym.dynamics.integrators import make_rk4_array
+
+DERIV = jit.compiled_copies([hover.plant_deriv, hover.rhs, hover.pulse_torque])["plant_deriv"]
+XP = jit.float_backend()
+
+
+def _f(t, X, U, q):
+    """d/dt X (rows of 6 states) under U (rows: tau (3, N m), mass_on), q = plant_constants."""
+    out = np.empty_like(X)
+    for i in range(X.shape[0]):
+        x, u = X[i], U[i]
+        d = DERIV(t, (x[0], x[1], x[2], x[3], x[4], x[5]), (u[0], u[1], u[2]), u[3], q, XP)
+        for k in range(6):
+            out[i, k] = d[k]
+    return out
+
+
+_f_c = jit.njit(_f)
+# its own name: numba caches by function name, and the USV kernel compiles the same closure code
+_rows = jit.njit(jit.renamed(make_rk4_array(_f_c), "hover_rk4_rows"))
+
+
+def _advance(t0, x, u, dt, n_sub, q):
+    """x (6 floats) advanced from t0 by dt (s) in n_sub RK4 sub-steps under u = (tau, mass_on)."""
+    X = np.empty((1, 6))
+    for k in range(6):
+        X[0, k] = x[k]
+    U = np.empty((1, 4))
+    for k in range(4):
+        U[0, k] = u[k]
+    return _rows(t0, X, U, dt, n_sub, q)[0]
+
+
+advance = jit.njit(_advance)
+
+
+def make_stepper(q: tuple, dt: float, n_sub: int):
+    """``step(t0, x, u) -> x'`` (lists) for the env's base step: u is the PlantInput of
+    ``_actuate`` (3 torques and ``mass_on``); q = the episode's plant_constants (floats)."""
+    n = 11  # q's scalars, then the six pulse tuples
+    qc = tuple(float(v) if i != 9 else bool(v) for i, v in enumerate(q[:n])) + tuple(
+        tuple(float(v) for v in a) for a in q[n:])
+
+    def step(t0, x, u):
+        return advance(t0, (x[0], x[1], x[2], x[3], x[4], x[5]), (u[0], u[1], u[2], u.mass_on), dt, n_sub, qc).tolist()
+
+    return step
