@@ -90,6 +90,7 @@ class SMCEnv(gym.Env):
     default_substeps: ClassVar[int] = 1  # RK4 sub-steps per control period
     noise_dim: ClassVar[int] = 0  # standard-normal draws per step for the sensors
     state_bounds: ClassVar[tuple[float, ...] | None] = None  # |x_i| above this -> diverged
+    info_arrays: ClassVar[tuple[tuple[str, int], ...]] = ()  # plant arrays of info: (name, size), see _info_values
     schema: ClassVar[dict[str, Param]] = {}
 
     def __init__(
@@ -184,6 +185,10 @@ class SMCEnv(gym.Env):
     def _termination(self, x, ref, xp):
         """Task termination (e.g. the pole has fallen): a truthy value ends the episode."""
         return False
+
+    def _info_values(self) -> list:
+        """The values of the plant's ``info_arrays``, concatenated (they share info's buffer)."""
+        return []
 
     def _extra_info(self) -> dict:
         return {}
@@ -300,17 +305,22 @@ class SMCEnv(gym.Env):
     def _info(self, control=None, t=None) -> dict:
         u = self._u if control is None else control
         x, r = self._x, self._ref[0]
-        # one float64 buffer, handed out as four views (one array call instead of four)
-        flat = np.array([*x, *r, *u, *self._disturbance(self._t, x, u, self._ep, SCALAR)], dtype=np.float64)
+        d = self._disturbance(self._t, x, u, self._ep, SCALAR)
+        # one float64 buffer, handed out as views (one array call instead of one per array)
+        flat = np.array([*x, *r, *u, *d, *self._info_values()], dtype=np.float64)
         i, j, k = len(x), len(x) + len(r), len(x) + len(r) + len(u)
+        m = k + len(d)
         info = {
             "t": self._t if t is None else t,
             "state": flat[:i],
             "reference": flat[i:j],
             "control": flat[j:k],
-            "disturbance": flat[k:],
+            "disturbance": flat[k:m],
             "diverged": False,
         }
+        for name, size in self.info_arrays:
+            info[name] = flat[m:m + size]
+            m += size
         info.update(self._extra_info())
         return info
 

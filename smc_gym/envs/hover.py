@@ -5,8 +5,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
-
 from smc_gym import jit
 from smc_gym.backend import SCALAR
 from smc_gym.config import Param
@@ -183,6 +181,7 @@ class QuanserHoverEnv(SMCEnv):
     default_dt = 0.001
     default_substeps = 1
     state_bounds = (2 * math.pi, 2 * math.pi, 1e3, 1e3, 1e3, 1e3)
+    info_arrays = (("voltage", 4),)  # applied motor voltages (V), from _info_values
     schema = {
         "action_mode": Param("choice", "torque", "torque: body torques (N m); voltage: motor voltages (V)", choices=("torque", "voltage")),
         "variant": Param("choice", "reconstructed", "defaults of mass_matrix, actuator_constants, voltage_limit", choices=("reconstructed", "paper_literal")),
@@ -401,10 +400,12 @@ class QuanserHoverEnv(SMCEnv):
             return g + [z, z, z]
         return g + hv.gravity_torque(x[0], x[1], self._mass_on(t) * self._magl, xp)
 
+    def _info_values(self):
+        return self._aux[6:10]  # info["voltage"]
+
     def _extra_info(self):
         t = self._t
         return {
-            "voltage": np.array(self._aux[6:10], dtype=np.float64),
             "mass_attached": bool(self._mass_on(t)),
             "motor_failed": self._t_off is not None and t >= self._t_off,
             "inertia_scale": self._ep.inertia_scale,

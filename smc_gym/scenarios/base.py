@@ -122,8 +122,9 @@ class SineReference(Reference):
     def __call__(self, t, xp=SCALAR):
         r, rd, rdd = [], [], []
         for a, w, ph, off in zip(self.amplitude, self.omega, self.phase, self.offset):
-            s = xp.sin(w * t + ph)
-            c = xp.cos(w * t + ph)
+            arg = w * t + ph
+            s = xp.sin(arg)
+            c = xp.cos(arg)
             r.append(a * s + off)
             rd.append(a * w * c)
             rdd.append(-a * w * w * s)
