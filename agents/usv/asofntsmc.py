@@ -52,27 +52,27 @@ def follower_law(o, st, g, p, dt, tmax, n_slots, j_idx, xp):
     ``g``: the gains (attributes of :class:`ASOFNTSMCGains`), ``p``: the nominal vessel model
     (attributes of :class:`~smc_gym.dynamics.usv.USVParams`), ``dt`` the control period (s),
     ``tmax`` the actuator limits (N, N, N m), ``n_slots``/``j_idx`` the observation layout.
+    Vectors are 3-tuples, written out per component.
     """
     K1, K2, K3 = g.K1, g.K2, g.K3
-    ab, gh = g.a / g.b, g.g / g.h
-    tb = st[0:3]
-    bh = st[3:6]
+    ab, gh, ba = g.a / g.b, g.g / g.h, g.b / g.a
+    tb = (st[0], st[1], st[2])
+    bh0, bh1, bh2 = st[3], st[4], st[5]
     started = st[6]
-    aprev = st[7:]
     eta, etad, a, slots, jL = parse(o, n_slots, j_idx)
     z, zd, zdd, sa = generalized_errors(eta, etad, a, slots)
     # neighbour jerks: the leader's is broadcast, a follower's is a backward difference
-    sj = [0.0 * eta[0]] * 3
+    sj0 = sj1 = sj2 = 0.0 * eta[0]
     for k, (pres, lead, w, _, _, A) in enumerate(slots):
-        Ap = aprev[3 * k:3 * k + 3]
-        for c in range(3):
-            jf = started * (A[c] - Ap[c]) / dt
-            sj[c] = sj[c] + w * (lead * jL[c] + (1.0 - lead) * pres * jf)
+        b = 7 + 3 * k  # a_j,prev of slot k in st
+        sj0 = sj0 + w * (lead * jL[0] + (1.0 - lead) * pres * (started * (A[0] - st[b]) / dt))
+        sj1 = sj1 + w * (lead * jL[1] + (1.0 - lead) * pres * (started * (A[1] - st[b + 1]) / dt))
+        sj2 = sj2 + w * (lead * jL[2] + (1.0 - lead) * pres * (started * (A[2] - st[b + 2]) / dt))
     a_next = [slots[k][5][c] for k in range(n_slots) for c in range(3)]
 
-    s1 = [zd[c] + K1[c] * z[c] for c in range(3)]
-    s1d = [zdd[c] + K1[c] * zd[c] for c in range(3)]
-    s2 = [s1[c] + K2[c] * sig(s1[c], gh, xp) + K3[c] * sig(s1d[c], ab, xp) for c in range(3)]
+    s1_0, s1d_0, s2_0 = _surfaces(z[0], zd[0], zdd[0], K1[0], K2[0], K3[0], ab, gh, xp)
+    s1_1, s1d_1, s2_1 = _surfaces(z[1], zd[1], zdd[1], K1[1], K2[1], K3[1], ab, gh, xp)
+    s1_2, s1d_2, s2_2 = _surfaces(z[2], zd[2], zdd[2], K1[2], K2[2], K3[2], ab, gh, xp)
 
     psi = eta[2]
     cs, sn = xp.cos(psi), xp.sin(psi)
@@ -80,27 +80,26 @@ def follower_law(o, st, g, p, dt, tmax, n_slots, j_idx, xp):
     r = nu[2]
     N = dyn.n_eta(p, cs, sn, nu)
     Nd = dyn.n_eta_dot(p, cs, sn, nu, a)
-    X = [tb[c] - N[c] for c in range(3)]
+    X = (tb[0] - N[0], tb[1] - N[1], tb[2] - N[2])
     mix = dyn.m_eta_inv_mul(p, cs, sn, X)
     mdx = dyn.m_eta_inv_dot_mul(p, cs, sn, r, X)
-    inner = [
-        -K1[c] * mix[c] - mdx[c] + K1[c] * sa[c] + sj[c]
-        - (g.b / g.a) / K3[c] * (1.0 + gh * K2[c] * xp.abs(s1[c]) ** (gh - 1.0)) * sig(s1d[c], 2.0 - ab, xp)
-        for c in range(3)
-    ]
-    # switching part: one M_eta product for both terms
+    # switching part: one M_eta product for the equivalent and switching terms
     nv2 = etad[0] * etad[0] + etad[1] * etad[1] + etad[2] * etad[2]
     nrm = xp.sqrt(nv2)
     q1 = nrm * nrm  # ||nu|| ||etadot|| (equal norms)
     q2 = q1 * nrm
-    bq = bh[0] + bh[1] * q1 + bh[2] * q2
-    inner = [inner[c] - bq * xp.sign(s2[c]) for c in range(3)]
-    tdot = dyn.m_eta_mul(p, cs, sn, inner)
-    tdot = [tdot[c] + Nd[c] for c in range(3)]
+    bq = bh0 + bh1 * q1 + bh2 * q2
+    inner = (
+        _inner(mix[0], mdx[0], sa[0], sj0, s1_0, s1d_0, s2_0, K1[0], K2[0], K3[0], ab, gh, ba, bq, xp),
+        _inner(mix[1], mdx[1], sa[1], sj1, s1_1, s1d_1, s2_1, K1[1], K2[1], K3[1], ab, gh, ba, bq, xp),
+        _inner(mix[2], mdx[2], sa[2], sj2, s1_2, s1d_2, s2_2, K1[2], K2[2], K3[2], ab, gh, ba, bq, xp),
+    )
+    m = dyn.m_eta_mul(p, cs, sn, inner)
+    tdot = (m[0] + Nd[0], m[1] + Nd[1], m[2] + Nd[2])
 
     # applied action from the state before the update (step 1)
     body = dyn.rot_t(cs, sn, tb)
-    u = [xp.clip(body[c], -tmax[c], tmax[c]) for c in range(3)]
+    u = [xp.clip(body[0], -tmax[0], tmax[0]), xp.clip(body[1], -tmax[1], tmax[1]), xp.clip(body[2], -tmax[2], tmax[2])]
     # steps 3-4: Euler, anti-windup in the body frame
     tb_new = (tb[0] + dt * tdot[0], tb[1] + dt * tdot[1], tb[2] + dt * tdot[2])
     if g.anti_windup:
@@ -108,12 +107,31 @@ def follower_law(o, st, g, p, dt, tmax, n_slots, j_idx, xp):
         tb_new = dyn.rot(cs, sn, (xp.clip(bn[0], -tmax[0], tmax[0]), xp.clip(bn[1], -tmax[1], tmax[1]),
                                   xp.clip(bn[2], -tmax[2], tmax[2])))
     # step 5: projected adaptation
-    kappa = K3[0] * xp.abs(s1d[0]) ** (ab - 1.0) * xp.abs(s2[0])
-    kappa = kappa + K3[1] * xp.abs(s1d[1]) ** (ab - 1.0) * xp.abs(s2[1])
-    kappa = kappa + K3[2] * xp.abs(s1d[2]) ** (ab - 1.0) * xp.abs(s2[2])
-    qs = (1.0, q1, q2)
-    bh_new = [xp.clip(bh[k] + dt * ab * g.phi[k] * kappa * qs[k], 0.0, g.bh_max[k]) for k in range(3)]
-    return u, [tb_new[0], tb_new[1], tb_new[2]] + bh_new + [started * 0.0 + 1.0] + a_next
+    kappa = K3[0] * xp.abs(s1d_0) ** (ab - 1.0) * xp.abs(s2_0)
+    kappa = kappa + K3[1] * xp.abs(s1d_1) ** (ab - 1.0) * xp.abs(s2_1)
+    kappa = kappa + K3[2] * xp.abs(s1d_2) ** (ab - 1.0) * xp.abs(s2_2)
+    rate = dt * ab
+    return u, [tb_new[0], tb_new[1], tb_new[2],
+               xp.clip(bh0 + rate * g.phi[0] * kappa * 1.0, 0.0, g.bh_max[0]),
+               xp.clip(bh1 + rate * g.phi[1] * kappa * q1, 0.0, g.bh_max[1]),
+               xp.clip(bh2 + rate * g.phi[2] * kappa * q2, 0.0, g.bh_max[2]),
+               started * 0.0 + 1.0] + a_next
+
+
+def _surfaces(z, zd, zdd, K1, K2, K3, ab, gh, xp):
+    """One component's s1 = zdot + K1 z, s1dot = zddot + K1 zdot, s2 = s1 + K2 sig(s1)^(g/h)
+    + K3 sig(s1dot)^(a/b) (paper eqs. 10-12)."""
+    s1 = zd + K1 * z
+    s1d = zdd + K1 * zd
+    return s1, s1d, s1 + K2 * sig(s1, gh, xp) + K3 * sig(s1d, ab, xp)
+
+
+def _inner(mix, mdx, sa, sj, s1, s1d, s2, K1, K2, K3, ab, gh, ba, bq, xp):
+    """One component of M_eta^-1 (taubardot - Ndot): the equivalent part -K1 M_eta^-1 X -
+    Minvdot X + K1 SA + SJ - (b/a) K3^-1 (1 + (g/h) K2 |s1|^(g/h-1)) sig(s1dot)^(2-a/b), then
+    the switching part - (bh0 + bh1 q1 + bh2 q2) sgn(s2)."""
+    eq = -K1 * mix - mdx + K1 * sa + sj - ba / K3 * (1.0 + gh * K2 * xp.abs(s1) ** (gh - 1.0)) * sig(s1d, 2.0 - ab, xp)
+    return eq - bq * xp.sign(s2)
 
 
 class ASOFNTSMC(USVPolicy):

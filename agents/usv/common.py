@@ -41,24 +41,26 @@ def is_parallel(env: Any) -> bool:
 # ----------------------------------------------------- pure pieces shared by the follower laws
 def parse(o, n_slots: int, j_idx: int):
     """(eta, etadot, a, slots, jerk_L) of one agent's observation (layout of the env card):
-    slots = [(present, is_leader, w, P, V, A)] for its ``n_slots`` slots, jerk_L at ``j_idx``."""
-    eta, etad, a = o[0:3], o[3:6], o[6:9]
+    slots = [(present, is_leader, w, P, V, A)] for its ``n_slots`` slots, jerk_L at ``j_idx``.
+    Vectors are 3-tuples (numba keeps tuples on the stack when it compiles a law)."""
     slots = []
     for k in range(n_slots):
         b = OWN + SLOT * k
-        slots.append((o[b], o[b + 1], o[b + 2], o[b + 3:b + 6], o[b + 6:b + 9], o[b + 9:b + 12]))
-    return eta, etad, a, slots, o[j_idx:j_idx + 3]
+        slots.append((o[b], o[b + 1], o[b + 2], (o[b + 3], o[b + 4], o[b + 5]), (o[b + 6], o[b + 7], o[b + 8]),
+                      (o[b + 9], o[b + 10], o[b + 11])))
+    return (o[0], o[1], o[2]), (o[3], o[4], o[5]), (o[6], o[7], o[8]), slots, (o[j_idx], o[j_idx + 1], o[j_idx + 2])
 
 
 def generalized_errors(eta, etad, a, slots):
-    """z, zdot, zddot (spec 2) and SA = sum_j w_ij a_j."""
-    z, zd, sa = list(eta), list(etad), [0.0 * eta[0]] * 3
+    """z, zdot, zddot (spec 2) and SA = sum_j w_ij a_j, as 3-tuples."""
+    z0, z1, z2 = eta[0], eta[1], eta[2]
+    v0, v1, v2 = etad[0], etad[1], etad[2]
+    s0 = s1 = s2 = 0.0 * eta[0]
     for _, _, w, P, V, A in slots:
-        z = [z[c] - w * P[c] for c in range(3)]
-        zd = [zd[c] - w * V[c] for c in range(3)]
-        sa = [sa[c] + w * A[c] for c in range(3)]
-    zdd = [a[c] - sa[c] for c in range(3)]
-    return z, zd, zdd, sa
+        z0, z1, z2 = z0 - w * P[0], z1 - w * P[1], z2 - w * P[2]
+        v0, v1, v2 = v0 - w * V[0], v1 - w * V[1], v2 - w * V[2]
+        s0, s1, s2 = s0 + w * A[0], s1 + w * A[1], s2 + w * A[2]
+    return (z0, z1, z2), (v0, v1, v2), (a[0] - s0, a[1] - s1, a[2] - s2), (s0, s1, s2)
 
 
 class USVPolicy(ComponentPolicy):

@@ -2,8 +2,8 @@
 
 Nothing here restates a law: the law of the policy class (``kernel_law``, e.g.
 :func:`agents.usv.asofntsmc.follower_law`) is compiled as it stands with compiled copies of
-the observation parsing of :mod:`agents.usv.common`, :func:`smc_gym.backend.sig` and the
-nominal model of :mod:`smc_gym.dynamics.usv`; this module makes those copies and the
+the observation parsing of :mod:`agents.usv.common`, the law's per-component helpers,
+:func:`smc_gym.backend.sig` and the nominal model of :mod:`smc_gym.dynamics.usv`; this module makes those copies and the
 namedtuples that carry the gains and the vessel model.
 """
 
@@ -13,7 +13,7 @@ import functools
 from collections import namedtuple
 
 from agents.compiled import as_tuple, dataclass_fields
-from agents.usv import common
+from agents.usv import asofntsmc, common
 from agents.usv.asofntsmc import ASOFNTSMCGains
 from smc_gym import backend, jit
 from smc_gym.dynamics import usv as dyn
@@ -30,7 +30,9 @@ VesselTuple = namedtuple("VesselTuple", dataclass_fields(dyn.USVParams, "det"))
 def env() -> dict:
     """The compiled names a follower law's globals refer to."""
     parts = jit.compiled_copies([common.parse, common.generalized_errors, backend.sig])
-    return {"dyn": jit.compiled_module(dyn, DYN_HELPERS), **parts}
+    # the per-component helpers of the ASOFNTSMC/ASONTSMC law
+    helpers = jit.compiled_copies([asofntsmc._surfaces, asofntsmc._inner], {"sig": parts["sig"]})
+    return {"dyn": jit.compiled_module(dyn, DYN_HELPERS), **parts, **helpers}
 
 
 def args(policy) -> tuple:
