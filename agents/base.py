@@ -52,8 +52,8 @@ class ComponentPolicy:
     name: str = ""
     gains_cls: type | None = None  # the frozen gains dataclass (paper values as defaults)
     nominal_cls: type | None = None  # the nominal-model class this controller is written for
-    # a pure ``law(o, st, *kernel_args(), xp) -> (u, st')`` that ``law`` calls: on one env with
-    # numba installed it runs compiled as it stands (agents.compiled)
+    # a pure ``law(o, st, gains, model, *rest, xp) -> (u, st')`` that ``law`` calls: on one env
+    # with numba installed it runs compiled as it stands (agents.compiled)
     kernel_law = None
     _kernel = _PENDING  # compiled() replaces it per instance
 
@@ -100,7 +100,8 @@ class ComponentPolicy:
         raise NotImplementedError
 
     def kernel_args(self) -> tuple:  # pragma: no cover - with kernel_law
-        """``kernel_law``'s arguments after ``(o, st)`` and before ``xp``."""
+        """``(gains, model, rest)``: ``kernel_law``'s arguments after ``(o, st)`` and before
+        ``xp``, the gains and the nominal model as namedtuples (:func:`agents.compiled.as_tuple`)."""
         raise NotImplementedError
 
     # ------------------------------------------------------------------------- interface

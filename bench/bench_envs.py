@@ -9,9 +9,9 @@ N = 1, 64, 1024 with and without the batched baseline. The peers, in the same pr
 ``CartPoleVectorEnv`` at N = 1024. Timings are medians of ``--repeats`` timed runs of at
 least ``--seconds`` each; every run is preceded by a run of its peer, and a ratio is the median
 of those paired ratios (a machine whose speed drifts during the run, as shared cores do, still
-gives fair ratios). With numba installed (the ``fast`` extra) the USV single env is also
-measured with its compiled kernel forced on and off, with the wall time of a fresh process's
-first step (:mod:`smc_gym.jit`).
+gives fair ratios). With numba installed (the ``fast`` extra) the envs with compiled kernels
+(hover, USV) are also measured single with them forced on and off, with the wall time of a
+fresh process's first step, warm and cold numba cache (:mod:`smc_gym.jit`).
 """
 
 from __future__ import annotations
@@ -251,23 +251,31 @@ def usv_parallel_rate(n: int, with_policy: bool, seconds: float, repeats: int, p
 
 
 USV_ID = "smc_gym/USVFormation-v0"
+JIT_ENVS = ("smc_gym/QuanserHover3DOF-v0", USV_ID)  # envs/baselines with compiled kernels (smc_gym.jit)
 FIRST_STEP = (
-    "import time; t0 = time.perf_counter(); import gymnasium as gym, smc_gym; "
-    "e = gym.make('smc_gym/USVFormation-v0'); e.reset(seed=0); e.step(e.action_space.sample() * 0); "
+    "import sys, time; t0 = time.perf_counter(); import gymnasium as gym, smc_gym, agents; "
+    "e = gym.make(sys.argv[1]); o, _ = e.reset(seed=0); p = agents.make_policy(sys.argv[2], e); e.step(p.act(o)); "
     "print(time.perf_counter() - t0)"
 )
 
 
-def first_step_s(mode: str, repeats: int) -> float:
-    """Median wall time (s) of a fresh process's import + make + reset + first USV step."""
+def first_step_s(env_id: str, mode: str, repeats: int, cache_dir: str | None = None) -> float:
+    """Median wall time (s) of a fresh process's import + make + reset + baseline act + first
+    step; ``cache_dir``: numba's cache folder (an empty one measures a cold first run)."""
     env = {**os.environ, "SMC_GYM_JIT": mode}
-    out = [float(subprocess.run([sys.executable, "-c", FIRST_STEP], env=env, capture_output=True, text=True,
-                                check=True).stdout.strip().splitlines()[-1]) for _ in range(repeats)]
+    if cache_dir is not None:
+        env["NUMBA_CACHE_DIR"] = cache_dir
+    cmd = [sys.executable, "-c", FIRST_STEP, env_id, BASELINE[env_id]]
+    out = [float(subprocess.run(cmd, env=env, capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1])
+           for _ in range(repeats)]
     return statistics.median(out)
 
 
-def jit_rows(seconds: float, repeats: int, peer) -> dict:
-    """The USV single env with the compiled kernel (smc_gym.jit) and in pure Python."""
+def jit_rows(env_ids, seconds: float, repeats: int, peer) -> dict:
+    """Each env single, with its compiled kernels (smc_gym.jit) and in pure Python, and the
+    first-step latency: pure, compiled with a warm cache, compiled with a cold one."""
+    import tempfile
+
     from smc_gym import jit
 
     if not jit.available():
@@ -275,12 +283,16 @@ def jit_rows(seconds: float, repeats: int, peer) -> dict:
     old = os.environ.get(jit.ENV_VAR)
     out = {}
     try:
-        for mode in ("on", "off"):
-            os.environ[jit.ENV_VAR] = mode
-            a, ra = single_rate(USV_ID, None, seconds, repeats, peer)
-            b, rb = single_rate(USV_ID, BASELINE[USV_ID], seconds, repeats, peer)
-            out[mode] = {"single": a, "single ratio": ra, "single+baseline": b, "single+baseline ratio": rb,
-                         "first step s": first_step_s(mode, repeats)}
+        for env_id in env_ids:
+            out[env_id] = {}
+            for mode in ("on", "off"):
+                os.environ[jit.ENV_VAR] = mode
+                a, ra = single_rate(env_id, None, seconds, repeats, peer)
+                b, rb = single_rate(env_id, BASELINE[env_id], seconds, repeats, peer)
+                out[env_id][mode] = {"single": a, "single ratio": ra, "single+baseline": b, "single+baseline ratio": rb,
+                                     "first step s": first_step_s(env_id, mode, repeats)}
+            with tempfile.TemporaryDirectory() as cold:
+                out[env_id]["on"]["first step s, cold cache"] = first_step_s(env_id, "on", 1, cold)
     finally:
         if old is None:
             os.environ.pop(jit.ENV_VAR, None)
@@ -336,7 +348,7 @@ def main(argv=None) -> int:
                 usv_rows.append({"followers": n, "env": a, "env ratio": ra, "env+baseline": b, "env+baseline ratio": rb})
             except Exception as exc:  # noqa: BLE001 - report and continue
                 usv_rows.append({"followers": n, "error": f"{type(exc).__name__}: {exc}"})
-    jits = jit_rows(s, r, p1) if USV_ID in envs else {}
+    jits = jit_rows([e for e in JIT_ENVS if e in envs], s, r, p1)
     from smc_gym import jit
 
     meta = {
@@ -395,20 +407,25 @@ def main(argv=None) -> int:
             ra, rb = row["N=1024+baseline ratio"], row["N=1024+baseline, per-env time ratio"]
             lines.append(f"| {row['env']} | {a:,.0f} ({ra:.3f}) | {b:,.0f} ({rb:.3f}) |")
     if jits:
-        lines += ["", f"{USV_ID} single env, compiled kernel (SMC_GYM_JIT=on) vs pure Python (off), same floats;",
-                  "first step = a fresh process's import + make + reset + first step (kernels cached on disk):", "",
-                  "| path | fixed action | ratio | with baseline | ratio | first step (s) |",
-                  "| --- | ---: | ---: | ---: | ---: | ---: |"]
-        for mode, name in (("on", "compiled (numba)"), ("off", "pure Python")):
-            j = jits[mode]
-            lines.append(f"| {name} | {j['single']:,.0f} | {j['single ratio']:.3f} | {j['single+baseline']:,.0f} | "
-                         f"{j['single+baseline ratio']:.3f} | {j['first step s']:.2f} |")
+        lines += ["", "Compiled kernels (SMC_GYM_JIT=on) vs pure Python (off), single env, same floats; first step = a",
+                  "fresh process's import + make + reset + baseline act + first step, with numba's cache warm, and",
+                  "cold (an empty cache: the first run on a machine compiles):", "",
+                  "| env | path | fixed action | ratio | with baseline | ratio | first step (s) |",
+                  "| --- | --- | ---: | ---: | ---: | ---: | ---: |"]
+        for env_id, j in jits.items():
+            for mode, name in (("on", "compiled (numba)"), ("off", "pure Python")):
+                m = j[mode]
+                first = f"{m['first step s']:.2f}"
+                if "first step s, cold cache" in m:
+                    first += f" (cold {m['first step s, cold cache']:.1f})"
+                lines.append(f"| {env_id} | {name} | {m['single']:,.0f} | {m['single ratio']:.3f} | "
+                             f"{m['single+baseline']:,.0f} | {m['single+baseline ratio']:.3f} | {first} |")
     lines += ["", *target_lines(rows, peer1, peerN, factors)]
     text = "\n".join(lines) + "\n"
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
-    out.with_suffix(".json").write_text(json.dumps({"meta": meta, "rows": rows, "usv_parallel": usv_rows, "usv_jit": jits}, indent=2) + "\n")
+    out.with_suffix(".json").write_text(json.dumps({"meta": meta, "rows": rows, "usv_parallel": usv_rows, "jit": jits}, indent=2) + "\n")
     print(text)
     return 0
 

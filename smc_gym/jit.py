@@ -1,13 +1,23 @@
 """Optional compiled kernels (numba, the ``fast`` extra): off the default dependency list.
 
-smc-gym runs on its pure-Python/numpy code alone. Where one control step does too much
-float arithmetic for the interpreter (the USV env: 2 followers x 10 RK4 sub-steps of 1 ms,
-spec usv_formation.md section 3), a kernel compiled by numba from the *same* functions
-(:func:`smc_gym.dynamics.usv.deriv`, :func:`smc_gym.dynamics.integrators.make_rk4_array`)
-takes its place when numba is installed (``pip install "smc-gym[fast]"``). Both paths give
-the same floats (tests check it bit for bit), so results never depend on the choice.
+smc-gym runs on its pure-Python/numpy code alone. Where one control step does too much float
+arithmetic for the interpreter, numba compiles the *same* Python functions, and the compiled
+path takes their place when numba is installed (``pip install "smc-gym[fast]"``):
 
-``SMC_GYM_JIT`` picks the path when an env is built:
+* the USV env's integration (2 followers x 10 RK4 sub-steps of 1 ms, spec usv_formation.md
+  section 3): :mod:`smc_gym.dynamics.usv_kernel` compiles :func:`smc_gym.dynamics.usv.deriv`
+  with :func:`smc_gym.dynamics.integrators.make_rk4_array`;
+* the hover env's integration: :mod:`smc_gym.dynamics.hover_kernel` compiles
+  :func:`smc_gym.dynamics.hover.plant_deriv` the same way;
+* the scripted laws that declare a ``kernel_law`` (ASOFNTSMC/ASONTSMC, MSTW/STW), on one env:
+  :mod:`agents.compiled`.
+
+Both paths give the same floats (tests check it bit for bit), so results never depend on the
+choice. Backend-generic code compiles as it stands: :func:`compiled_copies` copies functions
+with their calls resolved to compiled copies, and :func:`float_backend` is ``backend.SCALAR``
+compiled, passed as ``xp``.
+
+``SMC_GYM_JIT`` picks the path when an env or policy is built:
 
 * ``auto`` (default): compiled if numba is importable, else pure Python;
 * ``off``: always pure Python;

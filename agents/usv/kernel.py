@@ -3,8 +3,8 @@
 Nothing here restates a law: the law of the policy class (``kernel_law``, e.g.
 :func:`agents.usv.asofntsmc.follower_law`) is compiled as it stands with compiled copies of
 the observation parsing of :mod:`agents.usv.common`, the law's per-component helpers,
-:func:`smc_gym.backend.sig` and the nominal model of :mod:`smc_gym.dynamics.usv`; this module makes those copies and the
-namedtuples that carry the gains and the vessel model.
+:func:`smc_gym.backend.sig` and the nominal model of :mod:`smc_gym.dynamics.usv`; this module
+makes those copies and the namedtuples that carry the gains and the vessel model.
 """
 
 from __future__ import annotations
@@ -14,7 +14,6 @@ from collections import namedtuple
 
 from agents.compiled import as_tuple, dataclass_fields
 from agents.usv import asofntsmc, common
-from agents.usv.asofntsmc import ASOFNTSMCGains
 from smc_gym import backend, jit
 from smc_gym.dynamics import usv as dyn
 
@@ -22,7 +21,7 @@ from smc_gym.dynamics import usv as dyn
 DYN_HELPERS = ("rot", "rot_t", "m_mul", "minv_mul", "s_mul", "c_mul", "dbar_mul", "n_body", "jn_mul", "m_eta_mul",
                "m_eta_inv_mul", "m_eta_inv_dot_mul", "n_eta", "n_eta_dot")
 
-GainsTuple = namedtuple("GainsTuple", dataclass_fields(ASOFNTSMCGains))
+GainsTuple = namedtuple("GainsTuple", dataclass_fields(asofntsmc.ASOFNTSMCGains))
 VesselTuple = namedtuple("VesselTuple", dataclass_fields(dyn.USVParams, "det"))
 
 
