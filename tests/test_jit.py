@@ -237,3 +237,29 @@ def test_hover_compiled_step_and_law_equal_python_bit_for_bit(monkeypatch, scena
     assert len(runs[0]) == len(runs[1]) > 1000
     for a, b in zip(*runs):
         np.testing.assert_array_equal(a, b)
+
+
+@needs_numba
+@pytest.mark.parametrize("scenario", ["hover_track", "hover_train", "hover_mass_manual"])
+def test_hover_compiled_batch_step_equals_numpy_batch(monkeypatch, scenario):
+    """The native vector env's compiled RK4 (hover_kernel.make_batch_stepper) gives the numpy
+    path's floats over 2000 steps of 5 envs with the batched baseline, autoresets included
+    (hover_train: random starts, pushes, inertia and scale per env, 20 s episodes)."""
+    runs = []
+    for mode in ("on", "off"):
+        monkeypatch.setenv(jit.ENV_VAR, mode)
+        env = gym.make_vec("smc_gym/QuanserHover3DOF-v0", num_envs=5, vectorization_mode="vector_entry_point",
+                           scenario=scenario, duration=0.6)
+        pol = agents.make_policy("hover/mstw", env)
+        obs, _ = env.reset(seed=2)
+        assert (env._stepper is not None) is (mode == "on")
+        rows = [obs]
+        for _ in range(2000):
+            obs, r, te, tr, info = env.step(pol.act(obs))
+            done = te | tr
+            if done.any():
+                pol.reset(np.flatnonzero(done))
+            rows += [obs, r, te, info["state"]]
+        runs.append(rows)
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a, b)

@@ -50,6 +50,57 @@ def _advance(t0, x, u, dt, n_sub, q):
 advance = jit.njit(_advance)
 
 
+def _f_batch(t, X, U, q):
+    """d/dt X for a batch: row i env i (6 states) under U[i] (tau, mass_on) at time t[i], with
+    q = (C, P, pushes): env i's scalar constants C[i] and pulses P[i] (make_batch_stepper)."""
+    C, P, pushes = q
+    out = np.empty_like(X)
+    for i in range(X.shape[0]):
+        x, u, c = X[i], U[i], C[i]
+        xi, ui = (x[0], x[1], x[2], x[3], x[4], x[5]), (u[0], u[1], u[2])
+        if pushes:
+            p = P[i]
+            qp = (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], True, c[10], p[0], p[1], p[2], p[3], p[4], p[5])
+            d = DERIV(t[i], xi, ui, u[3], qp, XP)
+        else:  # no pulse arrays to slice per row
+            qn = (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], False, c[10], NO_PULSE, NO_PULSE, NO_PULSE,
+                  NO_PULSE, NO_PULSE, NO_PULSE)
+            d = DERIV(t[i], xi, ui, u[3], qn, XP)
+        for k in range(6):
+            out[i, k] = d[k]
+    return out
+
+
+NO_PULSE = (0.0,)
+
+
+_fb_c = jit.njit(_f_batch)
+_batch_rows = jit.njit(jit.renamed(make_rk4_array(_fb_c), "hover_rk4_batch_rows"))
+
+
+def make_batch_stepper(q: tuple, n: int, dt: float, n_sub: int):
+    """``step(t0, X, u) -> X'`` for the native vector env: X the (6, n) component-first states,
+    t0 a float or (n,) times (s), u the batched PlantInput (3 torques, ``mass_on``: floats or
+    (n,) arrays); q = plant_constants of the stacked episodes (floats or (n,) arrays, pulses
+    (n_pulses, n))."""
+    C = np.empty((n, 11))
+    for k in range(11):
+        C[:, k] = q[k]
+    pulses = [np.asarray(a, dtype=np.float64) for a in q[11:]]
+    P = np.empty((n, 6, pulses[0].shape[0]))  # env i's pulses contiguous in P[i]
+    for k, a in enumerate(pulses):
+        P[:, k] = a.T if a.ndim == 2 else a  # per env (n_pulses, n), or the same for all (the dummy pulse)
+    qc = (C, P, bool(q[9]))
+
+    def step(t0, X, u):
+        T = np.broadcast_to(np.asarray(t0, dtype=np.float64), (n,)).copy()
+        U = np.empty((n, 4))
+        U[:, 0], U[:, 1], U[:, 2], U[:, 3] = u[0], u[1], u[2], u.mass_on
+        return _batch_rows(T, np.ascontiguousarray(X.T), U, dt, n_sub, qc).T
+
+    return step
+
+
 def make_stepper(q: tuple, dt: float, n_sub: int):
     """``step(t0, x, u) -> x'`` (lists) for the env's base step: u is the PlantInput of
     ``_actuate`` (3 torques and ``mass_on``); q = the episode's plant_constants (floats)."""

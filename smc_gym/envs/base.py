@@ -165,6 +165,12 @@ class SMCEnv(gym.Env):
         same floats as ``rk4(self._f, ...)``; None (the default) integrates in Python."""
         return None
 
+    def _make_batch_stepper(self, ep_b, n: int):
+        """The same for the native vector env: ``step(t0, X, u) -> X'`` on (n_state, n)
+        component-first states (t0 a float or (n,) times), the stacked episodes ``ep_b``;
+        None (the default) integrates with ``rk4`` on the ARRAY backend."""
+        return None
+
     def _init_aux(self, x, ep, noise, xp) -> list:
         """Sensor/filter states after the measurement at t_0 (noise: this step's draws)."""
         return []

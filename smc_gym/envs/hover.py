@@ -317,6 +317,13 @@ class QuanserHoverEnv(SMCEnv):
 
         return hover_kernel.make_stepper(self._plant_constants(ep), self.dt, self.substeps)
 
+    def _make_batch_stepper(self, ep_b, n: int):
+        if not jit.enabled():
+            return None
+        from smc_gym.dynamics import hover_kernel  # imports numba: only when enabled
+
+        return hover_kernel.make_batch_stepper(self._plant_constants(ep_b), n, self.dt, self.substeps)
+
     def _actuate(self, u, t, aux, ep, xp):
         """Allocation, voltage clip, motor event and lag, decided once at t_k (spec 3.3, 4.2, 4.6).
 

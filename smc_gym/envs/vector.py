@@ -97,6 +97,7 @@ class SMCVectorEnv(VectorEnv):
                 if self._ep_b is not None:
                     set_index(self._ep_b, i, self._eps[i])
         self._f = self.proto._deriv_fn(self._ep_b, ARRAY)
+        self._stepper = self.proto._make_batch_stepper(self._ep_b, self.num_envs)  # compiled, or None
 
     def _take_noise_one(self, i: int):
         if not self.proto.noise_dim:
@@ -192,7 +193,10 @@ class SMCVectorEnv(VectorEnv):
         # the plant input object goes to the plant as the hook returned it (it may carry
         # per-step event flags as attributes); the components are recorded
         u_arr = _rows(u, N)
-        x_new = _rows(rk4(self._f, t0, list(self._x), u, self.dt, self.substeps), N)
+        if self._stepper is None:
+            x_new = _rows(rk4(self._f, t0, list(self._x), u, self.dt, self.substeps), N)
+        else:
+            x_new = self._stepper(t0, self._x, u)
         bad = ~np.isfinite(x_new).all(axis=0)
         if p._bounds is not None:
             with np.errstate(invalid="ignore"):
