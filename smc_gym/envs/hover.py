@@ -78,6 +78,9 @@ class QuanserHoverEnv(SMCEnv):
     l = 0.1969 m, Kf = 0.1188 N/V, Kt = 0.0036 N m/V (Quanser manual; paper Table 1's values
     with ``actuator_constants="paper_table1"``). RK4, one step per control period dt = 1 ms,
     voltages held (ZOH); pushes are evaluated at every RK4 stage, events once per step.
+    With numba installed (``pip install "smc-gym[fast]"``) the integration runs compiled from
+    the same equations (:func:`smc_gym.dynamics.hover.plant_deriv`) and gives the same floats
+    (:mod:`smc_gym.jit`; ``SMC_GYM_JIT``).
 
     ## Action Space
 
@@ -209,6 +212,7 @@ class QuanserHoverEnv(SMCEnv):
     # ---------------------------------------------------------------------- configuration
     def _configure(self) -> None:
         c = self.cfg
+        self.jit = jit.enabled()  # compiled RK4 of the plant (same floats), see smc_gym.jit
         literal = c["variant"] == "paper_literal"
         mm = c["mass_matrix"] or ("printed" if literal else "exact")
         ac = c["actuator_constants"] or ("paper_table1" if literal else "quanser_manual")
@@ -311,14 +315,14 @@ class QuanserHoverEnv(SMCEnv):
         return f
 
     def _make_stepper(self, ep):
-        if not jit.enabled():
+        if not self.jit:
             return None
         from smc_gym.dynamics import hover_kernel  # imports numba: only when enabled
 
         return hover_kernel.make_stepper(self._plant_constants(ep), self.dt, self.substeps)
 
     def _make_batch_stepper(self, ep_b, n: int):
-        if not jit.enabled():
+        if not self.jit:
             return None
         from smc_gym.dynamics import hover_kernel  # imports numba: only when enabled
 
