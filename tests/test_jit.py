@@ -5,6 +5,7 @@ pure-Python path; without numba nothing changes."""
 from __future__ import annotations
 
 import math
+import os
 import subprocess
 import sys
 
@@ -95,6 +96,21 @@ def test_import_does_not_import_numba():
         "print('numba' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
+
+
+def test_off_never_imports_numba():
+    """SMC_GYM_JIT=off: the envs with kernels and their baselines run without numba."""
+    code = (
+        "import sys, gymnasium as gym, smc_gym, agents\n"
+        "for env_id, name in [('smc_gym/QuanserHover3DOF-v0', 'hover/mstw'), ('smc_gym/USVFormation-v0', 'usv/asofntsmc')]:\n"
+        "    e = gym.make(env_id); o, _ = e.reset(seed=0); p = agents.make_policy(name, e); e.step(p.act(o))\n"
+        "v = gym.make_vec('smc_gym/QuanserHover3DOF-v0', num_envs=2, vectorization_mode='vector_entry_point')\n"
+        "o, _ = v.reset(seed=0); v.step(agents.make_policy('hover/mstw', v).act(o))\n"
+        "print('numba' in sys.modules)"
+    )
+    env = {**os.environ, jit.ENV_VAR: "off"}
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
     assert out.stdout.strip() == "False"
 
 
