@@ -18,7 +18,6 @@ in ``tests/test_jit.py``).
 from __future__ import annotations
 
 import dataclasses
-from types import FunctionType
 
 import numpy as np
 
@@ -59,9 +58,8 @@ def compiled_act(law, env: dict, gains_cls, model_cls):
     if act is None:
         law_c = jit.compiled_copies([law], env)[law.__name__]
         name = f"act_{law.__module__.replace('.', '_')}_{law.__name__}_{gains_cls.__name__}_{model_cls.__name__}"
-        code = _act.__code__.replace(co_name=name, co_qualname=name)
         bound = {"LAW": law_c, "XP": jit.float_backend(), "GAINS": gains_cls, "MODEL": model_cls}
-        act = _ACTS[key] = jit.njit(FunctionType(code, {**_act.__globals__, **bound}, name))
+        act = _ACTS[key] = jit.njit(jit.renamed(_act, name, bound))
     return act
 
 

@@ -10,9 +10,10 @@ Hot code (plant right-hand sides, measurement models, controllers) is written ov
 ``sig(x, a, xp)`` is the signed power ``sign(x) |x|^a`` with ``sign(0) = 0``, used for every
 fractional power of a signed quantity (never ``x ** (p/q)``, which is NaN for x < 0).
 
-A third backend exists only inside compiled kernels: :func:`smc_gym.jit.float_backend`, the
-functions of ``SCALAR`` compiled by numba, with which numba compiles backend-generic code
-as it stands (``xp.scalar`` tells the float backends from ``ARRAY``).
+A third backend exists only inside compiled kernels: :func:`smc_gym.jit.float_backend`,
+``SCALAR`` as numba sees it (its builtins as they are, its Python functions compiled), with
+which numba compiles backend-generic code as it stands (``xp.scalar`` tells the float
+backends from ``ARRAY``).
 """
 
 from __future__ import annotations

@@ -35,7 +35,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import importlib.util
-import math
 import os
 from pathlib import Path
 from types import FunctionType, ModuleType
@@ -130,12 +129,13 @@ def compiled_copies(funcs, env: dict | None = None) -> dict:
     return out
 
 
-def renamed(fn, name: str):
-    """A copy of ``fn`` (same code, globals and closure) under another name: numba caches a
-    kernel by its function's name and source line, so two kernels made from the same code
-    (e.g. one closure factory) need names of their own."""
+def renamed(fn, name: str, env: dict | None = None):
+    """A copy of ``fn`` (same code and closure; its globals overlaid by ``env``) under another
+    name: numba caches a kernel by its function's name and source line, so two kernels made
+    from the same code (one closure factory, or one function with other globals) need names
+    of their own."""
     code = fn.__code__.replace(co_name=name, co_qualname=name)
-    return FunctionType(code, fn.__globals__, name, fn.__defaults__, fn.__closure__)
+    return FunctionType(code, {**fn.__globals__, **(env or {})}, name, fn.__defaults__, fn.__closure__)
 
 
 def compiled_module(module, names, env: dict | None = None) -> ModuleType:
@@ -147,60 +147,12 @@ def compiled_module(module, names, env: dict | None = None) -> ModuleType:
     return mod
 
 
-# backend.SCALAR's functions in a form numba can call through a tuple (builtins need a body)
-def _sin(x):
-    return math.sin(x)
-
-
-def _cos(x):
-    return math.cos(x)
-
-
-def _tan(x):
-    return math.tan(x)
-
-
-def _sqrt(x):
-    return math.sqrt(x)
-
-
-def _exp(x):
-    return math.exp(x)
-
-
-def _log(x):
-    return math.log(x)
-
-
-def _log1p(x):
-    return math.log1p(x)
-
-
-def _tanh(x):
-    return math.tanh(x)
-
-
-def _atan2(y, x):
-    return math.atan2(y, x)
-
-
-def _abs(x):
-    return abs(x)
-
-
-def _minimum(a, b):
-    return min(a, b)
-
-
-def _maximum(a, b):
-    return max(a, b)
-
-
 @functools.cache
 def float_backend() -> ModuleType:
     """backend.SCALAR compiled: a module with its names (``xp.sin``, ``xp.clip``, ...,
-    ``xp.scalar`` True) whose functions are numba's, the same math and the same
-    ``_sign_scalar``/``_clip_scalar`` code, passed as ``xp`` by compiled callers.
+    ``xp.scalar`` True), passed as ``xp`` by compiled callers. SCALAR's builtins (math's
+    functions, abs, min, max) are numba's own already; its Python functions (``_sign_scalar``,
+    ``_clip_scalar``) are compiled as they stand.
 
     A module, not a tuple: numba resolves a module's attributes when it compiles, so a kernel
     that passes it on stays cacheable (a tuple of compiled functions would be a run-time
@@ -208,15 +160,10 @@ def float_backend() -> ModuleType:
     """
     from smc_gym import backend
 
-    fns = {"sin": _sin, "cos": _cos, "tan": _tan, "sqrt": _sqrt, "exp": _exp, "log": _log, "log1p": _log1p,
-           "tanh": _tanh, "atan2": _atan2, "abs": _abs, "sign": backend._sign_scalar, "clip": backend._clip_scalar,
-           "minimum": _minimum, "maximum": _maximum}
-    missing = set(vars(backend.SCALAR)) - set(fns) - {"name", "scalar"}
-    if missing:  # a function added to SCALAR must be added here too
-        raise RuntimeError(f"float_backend lacks {sorted(missing)}")
-    compiled = compiled_copies(list(fns.values()))
+    fns = {k: v for k, v in vars(backend.SCALAR).items() if k not in ("name", "scalar")}
+    compiled = compiled_copies([f for f in fns.values() if isinstance(f, FunctionType)])
     mod = ModuleType("smc_gym.jit.float_backend")
     mod.scalar = True
     for k, f in fns.items():
-        setattr(mod, k, compiled[f.__name__])
+        setattr(mod, k, compiled.get(f.__name__, f) if isinstance(f, FunctionType) else f)
     return mod

@@ -279,3 +279,23 @@ def test_hover_compiled_batch_step_equals_numpy_batch(monkeypatch, scenario):
         runs.append(rows)
     for a, b in zip(*runs):
         np.testing.assert_array_equal(a, b)
+
+
+@needs_numba
+def test_a_second_process_compiles_nothing():
+    """Every kernel is served from numba's disk cache in a new process (none recompiles: a
+    compiled closure called from Python would, see integrators.make_rk4_array)."""
+    code = (
+        "import gymnasium as gym, smc_gym, agents\n"
+        "for env_id, name in [('smc_gym/QuanserHover3DOF-v0', 'hover/mstw'), ('smc_gym/USVFormation-v0', 'usv/asofntsmc')]:\n"
+        "    e = gym.make(env_id); o, _ = e.reset(seed=0); p = agents.make_policy(name, e); e.step(p.act(o))\n"
+        "v = gym.make_vec('smc_gym/QuanserHover3DOF-v0', num_envs=2, vectorization_mode='vector_entry_point')\n"
+        "o, _ = v.reset(seed=0); v.step(agents.make_policy('hover/mstw', v).act(o))\n"
+    )
+    env = {**os.environ, jit.ENV_VAR: "on"}
+    subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True)  # fills the cache
+    out = subprocess.run([sys.executable, "-c", code], env={**env, "NUMBA_DEBUG_CACHE": "1"}, check=True,
+                         capture_output=True, text=True)
+    log = out.stdout + out.stderr
+    assert "data loaded" in log
+    assert "data saved" not in log, [line for line in log.splitlines() if "data saved" in line]

@@ -34,12 +34,39 @@ TORQUE_HIGH = hv.torque_authority()
 _ZERO3 = (0.0, 0.0, 0.0)
 
 
+def stw_law(o, s, g, p, dt, s1, s2, voltage_out, xp):
+    """Eq. 13 for one step (module docstring): ``(u, I_(k+1))`` from the observation ``o``,
+    the integrals ``s`` = I_k, the gains ``g`` (k1, k2, lam), the nominal model ``p``
+    (attributes of :class:`~smc_gym.dynamics.hover.HoverParams`), dt (s) and the exponents
+    sigma1, sigma2; voltages (4) if ``voltage_out``, else body torques (3, N m)."""
+    k1, k2, lam = g.k1, g.k2, g.lam
+    phi, th = o[0], o[1]
+    # -M^-1 C Thetadot at the measured state (the explicit Cramer solve of the plant rhs)
+    _, _, _, n1, n2, n3 = hv.rhs(o[0:6], _ZERO3, _ZERO3, p.Jxx, p.Jyy, p.Jzz, 0.0, p.m22_printed, xp)
+    d1, d2, d3 = o[0] - o[6], o[1] - o[7], o[2] - o[8]
+    e1, e2, e3 = o[3] - o[9], o[4] - o[10], o[5] - o[11]
+    z1, z2, z3 = e1 + lam[0] * d1, e2 + lam[1] * d2, e3 + lam[2] * d3
+    # v = -psi_nom - k1 sig(s)^sigma1 - k2 I,  psi_nom = -M^-1 C Thetadot - Thetaddot_d + Lambda deltadot
+    v1 = o[12] - n1 - lam[0] * e1 - k1[0] * sig(z1, s1, xp) - k2[0] * s[0]
+    v2 = o[13] - n2 - lam[1] * e2 - k1[1] * sig(z2, s1, xp) - k2[1] * s[1]
+    v3 = o[14] - n3 - lam[2] * e3 - k1[2] * sig(z3, s1, xp) - k2[2] * s[2]
+    s_next = [s[0] + dt * sig(z1, s2, xp), s[1] + dt * sig(z2, s2, xp), s[2] + dt * sig(z3, s2, xp)]
+    sp, cp, st, ct = xp.sin(phi), xp.cos(phi), xp.sin(th), xp.cos(th)
+    # Gamma = J Psi(Theta_m) v
+    u = [p.Jxx * (v1 - st * v3), p.Jyy * (cp * v2 + sp * ct * v3), p.Jzz * (cp * ct * v3 - sp * v2)]
+    if voltage_out:
+        h = TORQUE_HIGH
+        u = [xp.clip(u[i], -h[i], h[i]) for i in range(3)]
+        u = hv.allocate(4.0 * p.Kf * p.bias_voltage, u[0], u[1], u[2], p.l, p.Kf, p.Kt, p.yaw_sign)
+    return u, s_next
+
+
 class HoverSTWPolicy(ComponentPolicy):
     """Base of the (modified) super-twisting laws; subclasses set ``gains_cls`` and the exponents."""
 
     gains_cls: type | None = None
     nominal_cls = hv.HoverParams  # the base's build() and __init__ check gains and the plant
-    kernel_law = None  # set to stw_law below the class: compiled on one env when numba is installed
+    kernel_law = staticmethod(stw_law)  # compiled on one env when numba is installed
 
     def __init__(self, env: Any, gains: Any) -> None:
         super().__init__(env, gains)
@@ -71,33 +98,3 @@ class HoverSTWPolicy(ComponentPolicy):
         from agents.hover import kernel
 
         return kernel.args(self)
-
-
-def stw_law(o, s, g, p, dt, s1, s2, voltage_out, xp):
-    """Eq. 13 for one step (module docstring): ``(u, I_(k+1))`` from the observation ``o``,
-    the integrals ``s`` = I_k, the gains ``g`` (k1, k2, lam), the nominal model ``p``
-    (attributes of :class:`~smc_gym.dynamics.hover.HoverParams`), dt (s) and the exponents
-    sigma1, sigma2; voltages (4) if ``voltage_out``, else body torques (3, N m)."""
-    k1, k2, lam = g.k1, g.k2, g.lam
-    phi, th = o[0], o[1]
-    # -M^-1 C Thetadot at the measured state (the explicit Cramer solve of the plant rhs)
-    _, _, _, n1, n2, n3 = hv.rhs(o[0:6], _ZERO3, _ZERO3, p.Jxx, p.Jyy, p.Jzz, 0.0, p.m22_printed, xp)
-    d1, d2, d3 = o[0] - o[6], o[1] - o[7], o[2] - o[8]
-    e1, e2, e3 = o[3] - o[9], o[4] - o[10], o[5] - o[11]
-    z1, z2, z3 = e1 + lam[0] * d1, e2 + lam[1] * d2, e3 + lam[2] * d3
-    # v = -psi_nom - k1 sig(s)^sigma1 - k2 I,  psi_nom = -M^-1 C Thetadot - Thetaddot_d + Lambda deltadot
-    v1 = o[12] - n1 - lam[0] * e1 - k1[0] * sig(z1, s1, xp) - k2[0] * s[0]
-    v2 = o[13] - n2 - lam[1] * e2 - k1[1] * sig(z2, s1, xp) - k2[1] * s[1]
-    v3 = o[14] - n3 - lam[2] * e3 - k1[2] * sig(z3, s1, xp) - k2[2] * s[2]
-    s_next = [s[0] + dt * sig(z1, s2, xp), s[1] + dt * sig(z2, s2, xp), s[2] + dt * sig(z3, s2, xp)]
-    sp, cp, st, ct = xp.sin(phi), xp.cos(phi), xp.sin(th), xp.cos(th)
-    # Gamma = J Psi(Theta_m) v
-    u = [p.Jxx * (v1 - st * v3), p.Jyy * (cp * v2 + sp * ct * v3), p.Jzz * (cp * ct * v3 - sp * v2)]
-    if voltage_out:
-        h = TORQUE_HIGH
-        u = [xp.clip(u[i], -h[i], h[i]) for i in range(3)]
-        u = hv.allocate(4.0 * p.Kf * p.bias_voltage, u[0], u[1], u[2], p.l, p.Kf, p.Kt, p.yaw_sign)
-    return u, s_next
-
-
-HoverSTWPolicy.kernel_law = staticmethod(stw_law)

@@ -78,6 +78,15 @@ _fb_c = jit.njit(_f_batch)
 _batch_rows = jit.njit(jit.renamed(make_rk4_array(_fb_c), "hover_rk4_batch_rows"))
 
 
+def _advance_batch(t, X, U, dt, n_sub, q):
+    """``_batch_rows`` through a plain function, which numba's disk cache serves (see
+    :func:`smc_gym.dynamics.integrators.make_rk4_array`)."""
+    return _batch_rows(t, X, U, dt, n_sub, q)
+
+
+advance_batch = jit.njit(_advance_batch)
+
+
 def make_batch_stepper(q: tuple, n: int, dt: float, n_sub: int):
     """``step(t0, X, u) -> X'`` for the native vector env: X the (6, n) component-first states,
     t0 a float or (n,) times (s), u the batched PlantInput (3 torques, ``mass_on``: floats or
@@ -96,7 +105,7 @@ def make_batch_stepper(q: tuple, n: int, dt: float, n_sub: int):
         T = np.broadcast_to(np.asarray(t0, dtype=np.float64), (n,)).copy()
         U = np.empty((n, 4))
         U[:, 0], U[:, 1], U[:, 2], U[:, 3] = u[0], u[1], u[2], u.mass_on
-        return _batch_rows(T, np.ascontiguousarray(X.T), U, dt, n_sub, qc).T
+        return advance_batch(T, np.ascontiguousarray(X.T), U, dt, n_sub, qc).T
 
     return step
 

@@ -63,7 +63,11 @@ def make_rk4_array(f: Callable) -> Callable:
     Returns ``rk4_array(t, x, u, dt, n_sub, q)``: ``x`` is ``(rows, dims)`` (e.g. one row per
     follower, so that ``f`` can share functions of t across rows), ``u`` is held and ``q``
     (the model's constants) passed through. Written so that numba compiles it with ``f``
-    bound (:mod:`smc_gym.dynamics.usv_kernel`; a closure, so that numba can cache it); the
+    bound (:mod:`smc_gym.dynamics.usv_kernel`, :mod:`smc_gym.dynamics.hover_kernel`; ``t``
+    may be an array of per-row times). Call the compiled closure from a plain compiled
+    function, never from Python: numba keys a closure's disk cache by its cells, and a cell
+    holding a compiled ``f`` pickles with a per-process id, so a closure called from Python
+    would recompile in every process (the plain caller's cached code includes it). The
     stage arithmetic is :func:`rk4`'s in the same order, so both give the same floats (a test
     checks it bit for bit).
     """

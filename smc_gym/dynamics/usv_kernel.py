@@ -17,16 +17,7 @@ from smc_gym import jit
 from smc_gym.dynamics import usv
 from smc_gym.dynamics.integrators import make_rk4_array
 
-
-def _sin(a):
-    return math.sin(a)
-
-
-def _cos(a):
-    return math.cos(a)
-
-
-_sin_c, _cos_c = jit.njit(_sin), jit.njit(_cos)
+XP = jit.float_backend()
 _wave_c = jit.njit(usv.wave)
 _deriv_c = jit.njit(usv.deriv)
 
@@ -36,7 +27,7 @@ def _f(t, X, U, q):
 
     tau_w(t) is computed once for all rows (the Python path memoises it per stage time).
     """
-    w = _wave_c(t, q[13], _sin_c, _cos_c)
+    w = _wave_c(t, q[13], XP.sin, XP.cos)
     out = np.empty_like(X)
     for i in range(X.shape[0]):
         x, u = X[i], U[i]
@@ -47,7 +38,8 @@ def _f(t, X, U, q):
 
 
 _f_c = jit.njit(_f)
-step_rows = jit.njit(make_rk4_array(_f_c))
+# its own name: numba caches by function name, and the hover kernel compiles the same closure code
+step_rows = jit.njit(jit.renamed(make_rk4_array(_f_c), "usv_rk4_rows"))
 """``step_rows(t0, X, U, dt, n_sub, q) -> X'``: followers' states X (n, 6) advanced from t0 (s)
 by dt (s) in n_sub RK4 sub-steps under held body-frame taus U (n, 3)."""
 
