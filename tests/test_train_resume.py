@@ -27,10 +27,12 @@ def _start(out: Path, total: int = TOTAL, algo: str = "ppo", extra: tuple[str, .
 
 
 def _wait_for_checkpoint(out: Path, proc: subprocess.Popen, timeout: float = 180.0) -> Path:
+    """The first periodic checkpoint: one taken during learning (> 0 steps), not the one saved
+    right after the warm start (0 steps), so that a signal sent now lands after some steps."""
     t0 = time.time()
     while time.time() - t0 < timeout:
         d = ck.latest_checkpoint(out)
-        if d is not None:
+        if d is not None and json.loads((d / "state.json").read_text())["num_timesteps"] > 0:
             return d
         if proc.poll() is not None:
             raise AssertionError(f"training ended before its first checkpoint: {proc.communicate()[1][-2000:]}")
