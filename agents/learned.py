@@ -35,11 +35,11 @@ from typing import Any
 
 import numpy as np
 
+from agents.sb3_net import ACTIVATIONS, rebuild_policy  # noqa: F401 - ACTIVATIONS: the one table, re-exported
 from smc_gym.errors import ConfigError, check_keys
 
 TRAINED_DIR = Path(__file__).resolve().parent / "trained"
 KINDS = ("residual", "rl")
-ACTIVATIONS = {"tanh": "Tanh", "relu": "ReLU", "elu": "ELU", "leaky_relu": "LeakyReLU", "gelu": "GELU"}
 
 
 def _sha256(path: Path) -> str:
@@ -61,23 +61,13 @@ class SB3Actor:
             raise ConfigError(f"{weights}: sha256 differs from policy.json (corrupt or replaced file)")
         obs_space = spaces.Box(-np.inf, np.inf, shape=(int(meta["obs_dim"]),), dtype=np.float64)
         act_space = spaces.Box(-1.0, 1.0, shape=(int(meta["act_dim"]),), dtype=np.float32)
-        pk = dict(meta.get("policy_kwargs") or {})
-        act = pk.get("activation_fn")
-        if isinstance(act, str):
-            pk["activation_fn"] = getattr(torch.nn, ACTIVATIONS[act.lower()])
         algo = meta["algo"]
-        if algo == "ppo":
-            from stable_baselines3.common.policies import ActorCriticPolicy as cls
-        elif algo == "sac":
-            from stable_baselines3.sac.policies import SACPolicy as cls
-        elif algo == "td3":
-            from stable_baselines3.td3.policies import TD3Policy as cls
-        else:
+        if algo not in ("ppo", "sac", "td3"):
             raise ConfigError(f"{folder}: unknown algo {algo!r}")
-        self.policy = cls(obs_space, act_space, lambda _: 0.0, **pk)
         state = torch.load(weights, map_location="cpu", weights_only=True)
-        self.policy.load_state_dict(state)
-        self.policy.set_training_mode(False)
+        # the one SB3 rebuild (agents.sb3_net, shared with user checkpoints): fresh policy,
+        # activation names from the one table, strict load, evaluation mode
+        self.policy = rebuild_policy(algo, obs_space, act_space, state, meta.get("policy_kwargs") or {}, where=str(folder))
         # PPO's deterministic action is the actor head's mean: evaluated in float64 (below), so
         # that a shipped policy's trajectories do not depend on the CPU's float32 kernels (with
         # SB3's float32 forward, an AVX-512 machine changed a recorded cart-pole chattering

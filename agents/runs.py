@@ -1,0 +1,237 @@
+"""SB3 checkpoints and ``smc-train`` run folders as policies on the PLAIN env.
+
+:func:`load_run` is the public call: a run folder (or a zip) -> a policy with ``reset()`` /
+``act(obs)``, like :func:`agents.make_policy`. The checkpoint is read by
+:mod:`agents.checkpoint` (no code runs, bounded memory), its network rebuilt by
+:mod:`agents.sb3_net`; ``eval.checkpoints`` re-exports all of it for the leaderboard
+(``smc-eval leaderboard --policy NAME=PATH[:ENV_ID]``, PATH a zip or a run folder).
+"""
+
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+
+from agents.checkpoint import (
+    CheckpointSpec,
+    UnsafeCheckpointError,
+    file_sha256,
+    read_checkpoint,
+    read_sidecar,
+    resolve_spec,
+    sidecar_path,
+)
+from agents.sb3_net import infer_algo, infer_net_arch, rebuild_policy
+
+RUN_MODEL_FILES = ("best_model.zip", "model.zip")  # in a run folder, in this order of preference
+
+
+def agent_spaces(spec: CheckpointSpec, env):
+    """The observation and action spaces the agent was trained with."""
+    from gymnasium import spaces
+
+    box = env.action_space
+    m = box.shape[0]
+    n = env.observation_space.shape[0]
+    if spec.residual:
+        n = n + m if spec.base_action_in_obs else n
+    if spec.obs_indices is not None:
+        if any(not -n <= i < n for i in spec.obs_indices):
+            raise ValueError(f"obs_indices {list(spec.obs_indices)} out of range for an observation of size {n}")
+        n = len(spec.obs_indices)
+    obs_space = spaces.Box(-np.inf, np.inf, shape=(n,), dtype=np.float64)
+    if spec.residual or spec.rescale_action:
+        return obs_space, spaces.Box(-1.0, 1.0, shape=(m,), dtype=np.float32)
+    return (env.observation_space if spec.obs_indices is None else obs_space), box
+
+
+def build_network(weights: dict, spec: CheckpointSpec, env, where: str | None = None):
+    """A fresh SB3 policy for the env's spaces with the checkpoint's weights (strict)."""
+    sd = weights["state_dict"]
+    algo = (spec.algo or infer_algo(sd)).upper()
+    net_arch = spec.net_arch if spec.net_arch is not None else infer_net_arch(sd, algo)
+    obs_space, act_space = agent_spaces(spec, env)
+    pk = {"net_arch": net_arch, "activation_fn": spec.activation_fn}
+    return rebuild_policy(algo, obs_space, act_space, sd, pk, where=where or f"checkpoint for {spec.trained_env_id}")
+
+
+class CheckpointPolicy:
+    """A loaded checkpoint acting on the PLAIN env at the control rate (``reset``/``act``).
+
+    The agent sees ``obs[obs_indices]`` normalised with the VecNormalize statistics
+    (``clip((o - mean) / sqrt(var + epsilon), -clip_obs, clip_obs)``). Residual:
+    ``u = clip(u_base + scale * clip(a, -1, 1))`` with the base controller called every
+    control step and the agent every ``agent_period`` steps on ``[obs, u_base / action_high]``
+    - exactly what :class:`smc_gym.wrappers.residual.ResidualSMC` does. Pure RL with
+    ``rescale_action``: ``u = low + (clip(a, -1, 1) + 1) (high - low) / 2``.
+    """
+
+    def __init__(self, net, spec: CheckpointSpec, env) -> None:
+        self.net, self.spec = net, spec
+        self.low = env.action_space.low.astype(np.float64)
+        self.high = env.action_space.high.astype(np.float64)
+        m = self.high.shape[0]
+        self.base = None
+        if spec.residual:
+            import agents
+
+            try:
+                self.base = agents.make_policy(spec.base, env, **dict(spec.base_kwargs))
+            except (TypeError, KeyError) as exc:  # unknown policy name or gains
+                raise ValueError(f"base {spec.base!r} with base_kwargs {spec.base_kwargs}: {exc}") from exc
+            scale = np.atleast_1d(np.asarray(spec.scale if spec.scale is not None else 1.0, dtype=np.float64))
+            if m % scale.size:
+                raise ValueError(f"scale has {scale.size} entries; the env's action has {m}")
+            # as ResidualSMC: one entry for all, one per entry, or a per-vessel scale tiled
+            self.scale = np.broadcast_to(np.tile(scale, m // scale.size) if scale.size not in (1, m) else scale, (m,))
+        self.mean = None if spec.obs_mean is None else np.asarray(spec.obs_mean, dtype=np.float64)
+        self.var = None if spec.obs_var is None else np.asarray(spec.obs_var, dtype=np.float64)
+        n = agent_spaces(spec, env)[0].shape[0]
+        for k, v in (("obs_mean", self.mean), ("obs_var", self.var)):
+            if v is not None and v.shape != (n,):
+                raise ValueError(f"{k} has {v.size} entries; the agent observation has {n}")
+        self._idx = None if spec.obs_indices is None else list(spec.obs_indices)
+        self.reset()
+
+    def reset(self, indices: Any = None) -> None:
+        self._k = 0
+        self._held: np.ndarray | None = None
+        if self.base is not None:
+            self.base.reset()
+
+    def _agent(self, obs: np.ndarray) -> np.ndarray:
+        o = np.asarray(obs, dtype=np.float64)
+        if self._idx is not None:
+            o = o[self._idx]
+        if self.mean is not None and self.var is not None:
+            o = np.clip((o - self.mean) / np.sqrt(self.var + self.spec.epsilon), -self.spec.clip_obs, self.spec.clip_obs)
+        a, _ = self.net.predict(o, deterministic=True)
+        return np.asarray(a, dtype=np.float64).reshape(-1)
+
+    def act(self, obs: np.ndarray) -> np.ndarray:
+        if self.base is None:
+            if self._k % self.spec.agent_period == 0:
+                a = self._agent(obs)
+                if self.spec.rescale_action:
+                    a = self.low + (np.clip(a, -1.0, 1.0) + 1.0) * 0.5 * (self.high - self.low)
+                self._held = a
+            self._k += 1
+            return self._held.copy()
+        u_base = np.asarray(self.base.act(obs), dtype=np.float64)
+        if self._k % self.spec.agent_period == 0:
+            ao = np.concatenate([obs, u_base / self.high]) if self.spec.base_action_in_obs else np.asarray(obs)
+            self._held = self.scale * np.clip(self._agent(ao), -1.0, 1.0)
+        self._k += 1
+        return np.minimum(np.maximum(u_base + self._held, self.low), self.high)
+
+    def __call__(self, obs):
+        return self.act(obs)
+
+
+def build_policy(weights: dict, spec: CheckpointSpec, env, where: str | None = None) -> CheckpointPolicy:
+    return CheckpointPolicy(build_network(weights, spec, env, where), spec, env)
+
+
+def run_checkpoint(path: str | os.PathLike) -> str:
+    """The zip a PATH names: the zip itself, or in a run folder ``best_model.zip`` if present,
+    else ``model.zip``."""
+    p = os.fspath(path)
+    if os.path.isdir(p):
+        for name in RUN_MODEL_FILES:
+            if os.path.isfile(os.path.join(p, name)):
+                return os.path.join(p, name)
+        raise FileNotFoundError(f"{p}: a run folder needs {' or '.join(RUN_MODEL_FILES)} (found: {sorted(os.listdir(p))[:12]})")
+    if not os.path.isfile(p):
+        raise FileNotFoundError(f"no such file or run folder {p!r}")
+    return p
+
+
+@dataclass(frozen=True)
+class UserEntry:
+    """``--policy NAME=PATH[:ENV_ID]`` resolved: name, file, hashes, spec."""
+
+    name: str
+    path: str
+    sha256: str
+    sidecar_sha256: str
+    spec: CheckpointSpec
+
+    def source(self) -> dict:
+        return {"kind": "checkpoint", "path": self.path, "sha256": self.sha256,
+                "sidecar_sha256": self.sidecar_sha256, "spec": self.spec.to_dict()}
+
+
+def parse_policy_arg(arg: str) -> tuple[str, str, str | None]:
+    """``NAME=PATH[:ENV_ID]`` -> (name, path, env id or None); PATH a zip or a run folder."""
+    name, sep, rest = arg.partition("=")
+    if not sep or not name or not rest:
+        raise ValueError(f"--policy must be NAME=PATH[:ENV_ID], got {arg!r}")
+    path, env_id = rest, None
+    head, sep2, tail = rest.rpartition(":")
+    if sep2 and "/" in tail and tail.split("/")[0] and not os.path.exists(rest):
+        path, env_id = head, tail
+    return name, path, env_id
+
+
+def _env_for(spec: CheckpointSpec):
+    import gymnasium as gym
+
+    import smc_gym  # noqa: F401 - registers the ids
+
+    return gym.make(spec.env_id, disable_env_checker=True)
+
+
+def resolve_user_entry(arg: str, check: bool = True) -> UserEntry:
+    """Parse and check one ``--policy`` argument, once, before any episode: the run folder or
+    zip, the sidecar beside the zip (keys and types), the env id (from the argument or the
+    sidecar's ``env_id``) and, with ``check``, that the weights load into the network rebuilt
+    for the plain env with the base controller (a mismatch names the tensor and both shapes)."""
+    name, path, env_id = parse_policy_arg(arg)
+    where = f"--policy {name}"
+    try:
+        zip_path = run_checkpoint(path)
+    except FileNotFoundError as exc:
+        raise FileNotFoundError(f"{where}: {exc}") from exc
+    sidecar, side_sha = read_sidecar(zip_path)
+    spec = resolve_spec(env_id, sidecar, where, sidecar_path(zip_path))
+    sha = file_sha256(zip_path)
+    if check:
+        env = _env_for(spec)
+        try:
+            build_policy(read_checkpoint(zip_path, expected_sha256=sha), spec, env, where=f"{where} ({zip_path})")
+        except UnsafeCheckpointError:
+            raise
+        except ValueError as exc:
+            raise ValueError(f"{where} ({zip_path}, sidecar {sidecar_path(zip_path)}): {exc}") from exc
+        finally:
+            env.close()
+    return UserEntry(name, os.path.abspath(zip_path), sha, side_sha, spec)
+
+
+def load_run(run: str | os.PathLike, env: Any, env_id: str | None = None) -> CheckpointPolicy:
+    """A trained run as a policy on the PLAIN env: ``policy.reset()``, ``policy.act(obs)``.
+
+    ``run``: an ``smc-train`` run folder (its ``best_model.zip`` if present, else
+    ``model.zip``) or a zip named directly; the plain-JSON sidecar beside the zip
+    (``<zip>.json``, keys in :mod:`agents.checkpoint`) says the env (``env_id``, a residual
+    id included), the observation entries, the normalisation and the residual base, all run
+    inside the policy. ``env``: the plain env (``smc_gym/CartPole-v0`` for a
+    ``CartPoleResidual-v0`` run); ``env_id``: the trained id when the sidecar lacks it.
+    Nothing in the zip is unpickled::
+
+        env = gym.make("smc_gym/CartPole-v0")
+        pol = agents.load_run("runs/cartpole_residual", env)
+        obs, _ = env.reset(seed=1000); pol.reset(); obs, *_ = env.step(pol.act(obs))
+    """
+    zip_path = run_checkpoint(run)
+    sidecar, _ = read_sidecar(zip_path)
+    where = f"load_run({os.fspath(run)!r})"
+    spec = resolve_spec(env_id, sidecar, where, sidecar_path(zip_path))
+    got = getattr(getattr(env, "spec", None), "id", None)
+    if got is not None and got != spec.env_id:
+        raise ValueError(f"{where}: the run was trained on {spec.trained_env_id} and acts on the plain env "
+                         f"{spec.env_id} (its residual base runs inside the policy); got an env {got!r}")
+    return build_policy(read_checkpoint(zip_path), spec, env, where=f"{where} ({zip_path})")
