@@ -15,8 +15,8 @@ class LeaderboardArgs:
     envs: list[str] = field(default_factory=list)
     """Env ids or plant names to evaluate (default: every env that can be made)."""
     episodes: int | None = None
-    """Episodes (seeds) per stochastic scenario; deterministic scenarios always run once
-    (default: each protocol's own count; 1 with --quick)."""
+    """Episodes (seeds) per stochastic scenario, an integer in [1, 1000]; deterministic scenarios
+    always run once (default: each protocol's own count; 1 with --quick)."""
     suite: str = "all"
     """Which scenarios: "paper" (the spec's paper scenarios), "heldout" (randomised, held-out
     seeds 100000+i) or "all"."""
@@ -28,9 +28,10 @@ class LeaderboardArgs:
     quick: bool = False
     """Smoke run: every env and entry, one seed per scenario, shortened horizons (< 1 min)."""
     workers: int | None = None
-    """Worker processes (default: the number of CPUs); the numbers do not depend on it."""
+    """Worker processes, >= 1 (default: the number of CPUs); the numbers do not depend on it."""
     resume: bool = False
-    """Reuse episodes already in <out>/cache and compute only what is missing."""
+    """Reuse episodes already in <out>/cache and compute only what is missing (an entry that is
+    damaged, edited, older or holds impossible numbers is recomputed, with a warning)."""
     no_plots: bool = False
     """Skip the PNG figures."""
 
@@ -107,7 +108,7 @@ def _sigterm(signum, frame):  # a terminated run exits like Ctrl-C: old results 
 def main(argv: list[str] | None = None) -> int:
     ns = build_parser().parse_args(argv)
     args = LeaderboardArgs(**{f.name: getattr(ns, f.name) for f in dataclasses.fields(LeaderboardArgs)})
-    from eval.leaderboard import LeaderboardConfig, run_leaderboard
+    from eval.leaderboard import LeaderboardConfig, LeaderboardError, run_leaderboard
 
     cfg = LeaderboardConfig(envs=args.envs or None, episodes=args.episodes, suite=args.suite, policies=args.policy,
                             out=args.out, quick=args.quick, workers=args.workers, resume=args.resume,
@@ -118,8 +119,11 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("interrupted: previous result files left intact; rerun with --resume", file=sys.stderr)
         return 130
+    except LeaderboardError as exc:  # refused before any episode, or scored nothing: old results kept
+        print(f"smc-eval: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return exc.exit_code
     except (ValueError, FileNotFoundError) as exc:
-        print(f"smc-eval: error: {exc}", file=sys.stderr)
+        print(f"smc-eval: error: {' '.join(str(exc).split())}", file=sys.stderr)
         return 2
     print_tables(result)
     return 0

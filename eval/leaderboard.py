@@ -14,6 +14,18 @@ ordered by (success rate, descending; score, ascending); equal keys share a rank
 "1, 1, 3") and are marked. An entry with any episode that raised (or gave a NaN metric) is
 not ranked: its row says ``failed`` with the first error message, its other numbers are over
 the episodes that completed.
+
+Inputs are checked before any episode runs (:func:`validate_config`, :func:`check_out`,
+:func:`probe_user_entry`): a bad argument, an ``--out`` that cannot be written or a user
+checkpoint that cannot act in its env raises :class:`InvalidArgument` naming it. A run that
+scored nothing (every entry failed, or every env was unavailable) raises :class:`NothingScored`
+and leaves the previous result files as they were.
+
+Cache files carry ``digest`` = sha256 over a canonical JSON of their content and the task key
+(:func:`cache_digest`; a guard against corruption and casual edits, not a signature). On
+``--resume`` an entry that cannot be read, fails its digest, has no digest (older caches), or
+holds impossible metrics (:func:`impossible_metrics`) is recomputed with a warning naming the
+file.
 """
 
 from __future__ import annotations
@@ -27,6 +39,7 @@ import multiprocessing as mp
 import os
 import subprocess
 import sys
+import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -35,8 +48,16 @@ from typing import Any
 
 import numpy as np
 
-from eval.episodes import GENERIC_METRICS, PAPER_METRICS, EpisodeTask, metric_units, run_episode
-from eval.protocol import PROTOCOLS, SUITES, EnvProtocol, suite_seeds
+from eval.episodes import (
+    GENERIC_METRICS,
+    PAPER_METRICS,
+    EpisodeTask,
+    make_entry_policy,
+    make_env,
+    metric_units,
+    run_episode,
+)
+from eval.protocol import MAX_EPISODES, PROTOCOLS, SUITES, EnvProtocol, suite_seeds
 from smc_gym import atomic
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -53,6 +74,28 @@ class LeaderboardConfig:
     workers: int | None = None
     resume: bool = False
     plots: bool = True
+
+
+class LeaderboardError(Exception):
+    """A run refused or abandoned with a one-line reason; ``exit_code`` for the CLI."""
+
+    exit_code = 1
+
+
+class InvalidArgument(LeaderboardError, ValueError):
+    """An argument (or a user entry, or ``--out``) that cannot work; found before any episode."""
+
+    exit_code = 2
+
+
+class NothingScored(LeaderboardError, RuntimeError):
+    """The run scored no entry: the previous result files are left as they were."""
+
+    exit_code = 1
+
+
+def _one_line(exc: BaseException | str) -> str:
+    return " ".join(str(exc).split())
 
 
 # ----------------------------------------------------------------------- code identity
@@ -98,15 +141,91 @@ class EnvPlan:
 def _select_envs(envs: list[str] | None) -> list[EnvProtocol]:
     if not envs:
         return list(PROTOCOLS.values())
-    out = []
+    out: list[EnvProtocol] = []
     by_plant = {p.plant: p for p in PROTOCOLS.values()}
     for e in envs:
         if e in PROTOCOLS:
-            out.append(PROTOCOLS[e])
+            p = PROTOCOLS[e]
         elif e in by_plant:
-            out.append(by_plant[e])
+            p = by_plant[e]
         else:
-            raise ValueError(f"unknown env {e!r}; valid: {list(PROTOCOLS)} or plants {list(by_plant)}")
+            raise InvalidArgument(f"--envs: unknown env {e!r}; valid: env ids {list(PROTOCOLS)} or plants {list(by_plant)}")
+        if p not in out:  # "cartpole smc_gym/CartPole-v0" is one env
+            out.append(p)
+    return out
+
+
+def _check_count(flag: str, v: Any, hi: int | None = None) -> None:
+    ok = not isinstance(v, bool) and isinstance(v, int) and v >= 1 and (hi is None or v <= hi)
+    if not ok:
+        rng = f"in [1, {hi}]" if hi is not None else ">= 1"
+        raise InvalidArgument(f"{flag} must be an integer {rng}, got {v!r}")
+
+
+def validate_config(cfg: LeaderboardConfig) -> tuple[list[EnvProtocol], list]:
+    """Check every argument without running anything: the selected protocols and the resolved
+    user entries, or :class:`InvalidArgument` naming the argument."""
+    from eval.checkpoints import parse_policy_arg, resolve_user_entry
+
+    if cfg.suite not in ("paper", "heldout", "all"):
+        raise InvalidArgument(f"--suite must be 'paper', 'heldout' or 'all', got {cfg.suite!r}")
+    if cfg.episodes is not None:
+        _check_count("--episodes", cfg.episodes, MAX_EPISODES)
+    if cfg.workers is not None:
+        _check_count("--workers", cfg.workers)
+    protos = _select_envs(cfg.envs)
+    evaluated = {p.env_id: p for p in protos}
+    registered: set[str] = set()
+    try:
+        import agents
+
+        for p in protos:
+            registered.update(agents.list_policies(p.plant))
+    except Exception:  # noqa: BLE001 - an env whose agents do not import is reported by plan_env
+        pass
+    names: list[str] = []
+    for arg in cfg.policies:  # the names first: cheap, and independent of the files
+        try:
+            name = parse_policy_arg(arg)[0]
+        except ValueError as exc:
+            raise InvalidArgument(_one_line(exc)) from exc
+        if name in names:
+            raise InvalidArgument(f"--policy {name}: the name is given twice; give each --policy its own NAME")
+        if name in registered:
+            raise InvalidArgument(f"--policy {name}: the name is already a registered policy; choose another NAME")
+        names.append(name)
+    users = []
+    for name, arg in zip(names, cfg.policies):
+        try:
+            ue = resolve_user_entry(arg)
+        except Exception as exc:  # noqa: BLE001 - any problem of the argument is reported as such
+            msg = _one_line(exc)
+            raise InvalidArgument(msg if msg.startswith(f"--policy {name}") else f"--policy {name}: {msg}") from exc
+        if ue.spec.env_id not in evaluated:
+            raise InvalidArgument(f"--policy {name}: its env {ue.spec.env_id} is not among the evaluated envs "
+                                  f"(--envs {' '.join(cfg.envs or [])})")
+        users.append(ue)
+    return protos, users
+
+
+def check_out(out: str | os.PathLike, plots: bool = True) -> Path:
+    """Create ``out`` (and its cache/plots folders) and write and delete a probe file in each,
+    so that an ``--out`` that cannot be written is refused before any episode runs."""
+    out = Path(out)
+    if out.exists() and not out.is_dir():
+        raise InvalidArgument(f"--out {out}: exists and is not a folder")
+    for d in [out, cache_dir(out)] + ([out / "plots"] if plots else []):
+        try:
+            d.mkdir(parents=True, exist_ok=True)
+            fd, probe = tempfile.mkstemp(prefix=".smc-eval-probe-", suffix=".tmp", dir=d)
+            try:
+                os.write(fd, b"probe\n")
+            finally:
+                os.close(fd)
+                os.unlink(probe)
+        except OSError as exc:
+            why = exc.strerror or type(exc).__name__
+            raise InvalidArgument(f"--out {out}: cannot write to {d} ({why})") from exc
     return out
 
 
@@ -152,15 +271,49 @@ def plan_env(proto: EnvProtocol, cfg: LeaderboardConfig, user_entries: list) -> 
         for name in agents.list_policies(proto.plant):
             plan.entries.append(name)
             plan.entry_sources[name] = {"kind": "registry"}
-        for ue in user_entries:
+        for ue in user_entries:  # names checked by validate_config (no clash, no repeat)
             if ue.spec.env_id == proto.env_id:
-                if ue.name in plan.entry_sources:
-                    raise ValueError(f"--policy {ue.name}: the name is already a registered policy; choose another")
                 plan.entries.append(ue.name)
                 plan.entry_sources[ue.name] = ue.source()
     except Exception as exc:  # noqa: BLE001 - an env that is not importable is reported, not fatal
         plan.status = f"unavailable: {type(exc).__name__}: {' '.join(str(exc).split())[:300]}"
     return plan
+
+
+def probe_user_entry(ue, plan: EnvPlan) -> None:
+    """Build a user entry's env and policy once (as :func:`eval.episodes.run_episode` does) and
+    act once on a reset observation; :class:`InvalidArgument` naming the entry if it cannot."""
+    p = plan.proto
+    where = f"--policy {ue.name}: cannot be scored on {p.env_id}"
+    if plan.status != "ok":
+        raise InvalidArgument(f"{where}: the env is {plan.status}")
+    suite = next(s for s in plan.scenarios if plan.scenarios[s])
+    scen = plan.scenarios[suite][0]
+    seed = plan.seeds[(suite, scen)][0]
+    task = EpisodeTask(env_id=p.env_id, suite=suite, suite_version=p.suite_version(suite), scenario=scen,
+                       scenario_version=plan.scenario_versions[scen], entry=ue.name, seed=seed,
+                       duration=plan.duration, source=plan.entry_sources[ue.name])
+    env = None
+    try:
+        env = make_env(task)
+        policy = make_entry_policy(task, env)
+        obs, _ = env.reset(seed=seed)
+        if hasattr(policy, "reset"):
+            policy.reset()
+        a = np.asarray(policy.act(obs), dtype=np.float64)
+        shape = env.action_space.shape
+        if a.size != int(np.prod(shape)):
+            raise ValueError(f"its action has shape {a.shape}, the env's action space {shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"its first action is not finite: {a.tolist()}")
+    except Exception as exc:  # noqa: BLE001 - any failure refuses the entry, before the others run
+        raise InvalidArgument(f"{where}: {_one_line(f'{type(exc).__name__}: {exc}')[:400]}") from exc
+    finally:
+        if env is not None:
+            try:
+                env.close()
+            except Exception:  # noqa: BLE001
+                pass
 
 
 def plan_tasks(plans: list[EnvPlan], fingerprint: dict) -> list[EpisodeTask]:
@@ -208,16 +361,104 @@ def cache_dir(out: str | os.PathLike) -> Path:
     return Path(out) / "cache"
 
 
-def load_cached(out: str | os.PathLike, task: EpisodeTask) -> dict | None:
-    f = cache_dir(out) / f"{task.key()}.json"
+def cache_digest(key: str, content: dict) -> str:
+    """sha256 over a canonical JSON of a cache entry's content (as stored, without its
+    ``digest``) and the task key it is stored under. Detects corruption and casual edits; it
+    is not a signature (anyone can recompute it)."""
+    blob = json.dumps({"key": key, "content": content}, sort_keys=True, separators=(",", ":"), ensure_ascii=True,
+                      allow_nan=False)
+    return hashlib.sha256(blob.encode("utf-8")).hexdigest()
+
+
+# every metric is a magnitude, a time or a 0/1 flag: never negative, never NaN; only these
+# times are inf by definition (the response never settles / never reaches 90 %)
+_MAY_BE_INF = ("settling_time", "t90_", "t_set_")
+_NEVER_EMPTY = tuple(m for m in GENERIC_METRICS if m not in ("rms_ss", "overshoot"))
+
+
+def impossible_metrics(proto: EnvProtocol, metrics: dict) -> str:
+    """Why a metrics dict cannot come from :func:`eval.episodes.run_episode` ('' if it can)."""
+    allowed = set(metric_names(proto))
+    missing = sorted(set(GENERIC_METRICS) - set(metrics))
+    if missing:
+        return f"missing metrics {missing}"
+    unknown = sorted(set(metrics) - allowed, key=str)
+    if unknown:
+        return f"unknown metrics {unknown}"
+    for k in sorted(metrics):
+        v = metrics[k]
+        if v is None:
+            if k in _NEVER_EMPTY:
+                return f"{k} is empty"
+            continue
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            return f"{k} is not a number ({v!r})"
+        if math.isnan(v):
+            return f"{k} is NaN"
+        if math.isinf(v) and not (v > 0 and k.startswith(_MAY_BE_INF)):
+            return f"{k} = {v} (must be finite)"
+        if v < 0:
+            return f"{k} = {v} is negative"
+        if k == "success" and v not in (0.0, 1.0):
+            return f"success = {v} (must be 0 or 1)"
+    return ""
+
+
+def check_cached(out: str | os.PathLike, task: EpisodeTask) -> tuple[dict | None, str]:
+    """(the cached result, '') if ``task``'s cache entry is usable; (None, why) if it is not
+    ('' when there is simply none, or it recorded an error: errors are recomputed silently,
+    they may have been transient)."""
+    key = task.key()
+    f = cache_dir(out) / f"{key}.json"
     try:
-        with open(f, encoding="utf-8") as fh:
-            res = json.load(fh)
-    except (OSError, json.JSONDecodeError):
-        return None
-    if res.get("key") != task.key() or res.get("status") != "ok":
-        return None  # errors are recomputed on resume (they may have been transient)
-    return res
+        raw = f.read_bytes()
+    except FileNotFoundError:
+        return None, ""
+    except OSError as exc:
+        return None, f"unreadable ({exc.strerror or type(exc).__name__})"
+    try:
+        d = json.loads(raw.decode("utf-8"))
+    except UnicodeDecodeError:
+        return None, "not UTF-8 text (binary or corrupted)"
+    except json.JSONDecodeError as exc:
+        return None, f"not valid JSON ({exc.msg} at line {exc.lineno})"
+    except (ValueError, RecursionError) as exc:
+        return None, f"not valid JSON ({type(exc).__name__})"
+    if not isinstance(d, dict):
+        return None, f"a JSON {type(d).__name__}, not an object"
+    if "digest" not in d:
+        return None, "no digest (written before cache entries carried one)"
+    digest = d.pop("digest")
+    try:
+        expected = cache_digest(key, d)
+    except (TypeError, ValueError) as exc:
+        return None, f"content cannot be hashed ({type(exc).__name__})"
+    if digest != expected:
+        return None, "digest mismatch (the file was corrupted or edited, or belongs to another task)"
+    if d.get("key") != key:
+        return None, "written for another task"
+    if d.get("status") == "error":
+        return None, ""
+    if d.get("status") != "ok":
+        return None, f"unknown status {d.get('status')!r}"
+    if not isinstance(d.get("task"), dict):
+        return None, "no task"
+    m = d.get("metrics")
+    if not isinstance(m, dict):
+        return None, "no metrics" if m is None else f"metrics are a {type(m).__name__}, not an object"
+    m = {k: _unjson(v) for k, v in m.items()}
+    why = impossible_metrics(PROTOCOLS[task.env_id], m)
+    if why:
+        return None, f"impossible metrics: {why}"
+    if task.record and not isinstance(d.get("trace"), dict):
+        return None, "no trace (needed for the plots)"
+    d["metrics"] = m
+    return d, ""
+
+
+def load_cached(out: str | os.PathLike, task: EpisodeTask) -> dict | None:
+    """The usable cached result of ``task`` or None (see :func:`check_cached`)."""
+    return check_cached(out, task)[0]
 
 
 def _jsonable(obj: Any) -> Any:
@@ -239,8 +480,13 @@ def _unjson(v: Any) -> Any:
 
 
 def store(out: str | os.PathLike, res: dict) -> None:
-    r = {k: v for k, v in res.items() if k != "wall_s"}
-    atomic.write_json(cache_dir(out) / f"{res['key']}.json", _jsonable(r))
+    r = _jsonable({k: v for k, v in res.items() if k not in ("wall_s", "digest")})
+    r["digest"] = cache_digest(res["key"], r)
+    atomic.write_json(cache_dir(out) / f"{res['key']}.json", r)
+
+
+def _warn(msg: str) -> None:
+    print(f"smc-eval: warning: {msg}", file=sys.stderr, flush=True)
 
 
 def execute(
@@ -249,14 +495,18 @@ def execute(
     workers: int,
     resume: bool,
     on_result: Callable[[dict, bool], None] | None = None,
+    warn: Callable[[str], None] | None = _warn,
 ) -> dict[str, dict]:
-    """Run (or reuse) every task; returns results by key. ``on_result(res, cached)`` per episode."""
+    """Run (or reuse) every task; returns results by key. ``on_result(res, cached)`` per episode;
+    ``warn(message)`` per cache entry that exists but cannot be used (it is recomputed)."""
     results: dict[str, dict] = {}
     todo = []
     for t in tasks:
-        res = load_cached(out, t) if resume else None
+        res, why = check_cached(out, t) if resume else (None, "")
+        if why and warn is not None:
+            warn(f"cache entry {cache_dir(out) / (t.key() + '.json')} ({t.entry} {t.scenario} seed {t.seed}): "
+                 f"{why}; recomputing it")
         if res is not None:
-            res["metrics"] = {k: _unjson(v) for k, v in res["metrics"].items()}
             results[t.key()] = res
             if on_result:
                 on_result(res, True)
@@ -403,6 +653,7 @@ class LeaderboardResult:
     n_tasks: int
     n_cached: int
     wall_s: float
+    warnings: list[str] = field(default_factory=list)
 
 
 def default_workers() -> int:
@@ -415,21 +666,26 @@ def run_leaderboard(cfg: LeaderboardConfig, progress: bool = True) -> Leaderboar
 
     import smc_gym  # noqa: F401 - registers ids
     from eval import report
-    from eval.checkpoints import resolve_user_entry
 
     t0 = time.perf_counter()
-    if cfg.suite not in ("paper", "heldout", "all"):
-        raise ValueError(f"suite must be 'paper', 'heldout' or 'all', got {cfg.suite!r}")
-    out = Path(cfg.out)
-    users = [resolve_user_entry(a) for a in cfg.policies]
+    protos, users = validate_config(cfg)  # every argument, before anything is written or run
+    out = check_out(cfg.out, plots=cfg.plots)
     fp = code_fingerprint()
-    plans = [plan_env(p, cfg, users) for p in _select_envs(cfg.envs)]
-    for ue in users:
-        if not any(pl.proto.env_id == ue.spec.env_id for pl in plans):
-            raise ValueError(f"--policy {ue.name}: its env {ue.spec.env_id} is not among the evaluated envs")
+    plans = [plan_env(p, cfg, users) for p in protos]
+    by_env = {pl.proto.env_id: pl for pl in plans}
+    for ue in users:  # a user entry that cannot act is refused before any entry runs
+        probe_user_entry(ue, by_env[ue.spec.env_id])
     tasks = plan_tasks(plans, fp)
+    if not tasks:
+        why = "; ".join(f"{pl.proto.env_id}: {pl.status}" for pl in plans if pl.status != "ok")
+        raise NothingScored(f"nothing to run ({why or 'no episodes'}); the results in {out} were left as they were")
     workers = cfg.workers or default_workers()
     n_cached = 0
+    warnings: list[str] = []
+
+    def warn(msg: str) -> None:
+        warnings.append(msg)
+        _warn(msg)
 
     bar = None
     if progress:
@@ -455,11 +711,16 @@ def run_leaderboard(cfg: LeaderboardConfig, progress: bool = True) -> Leaderboar
                 t = res["task"]
                 bar.update(tid, advance=1, description=f"{t['entry']} {t['scenario']} {t['seed']}")
 
-        results = execute(tasks, out, workers, cfg.resume, on_result)
+        results = execute(tasks, out, workers, cfg.resume, on_result, warn)
     finally:
         if bar is not None:
             bar.stop()
     envs = aggregate(plans, tasks, results)
+    ranked = [r for e in envs.values() if e["status"] == "ok" for s in e["suites"].values() for r in s["ranking"]]
+    if not any(r["rank"] is not None for r in ranked):
+        first = next((r["error"] for r in ranked if r["error"]), "no score")
+        raise NothingScored(f"nothing was scored: every entry failed ({len(tasks)} episodes; first error: "
+                            f"{_one_line(first)[:200]}); the results in {out} were left as they were")
     wall = time.perf_counter() - t0
     header = {
         "package_version": fp["version"],
@@ -470,7 +731,8 @@ def run_leaderboard(cfg: LeaderboardConfig, progress: bool = True) -> Leaderboar
         "quick": cfg.quick,
         "episodes_arg": cfg.episodes,
         "n_episodes": len(tasks),
+        "n_cached": n_cached,
     }
     report.write_all(out, header, envs, plots=cfg.plots, wall_start=t0)
     header["wall_time_s"] = round(time.perf_counter() - t0, 1)
-    return LeaderboardResult(header, envs, out, len(tasks), n_cached, wall)
+    return LeaderboardResult(header, envs, out, len(tasks), n_cached, wall, warnings)

@@ -4,9 +4,9 @@
   mean, std, min, max over the episodes, plus one ``score`` row per (env, suite, entry) with
   scenario ``*`` carrying the rank. No date, wall time or machine facts: two runs of the same
   command on the same code give byte-identical files.
-* ``leaderboard.md``: the protocol header (seeds, episodes, suite and scenario versions,
-  package version, git commit, date, wall time), then per env and suite the ranking table and
-  per scenario the metrics tables.
+* ``leaderboard.md``: the protocol header (seeds, episodes, how many of them came from the
+  cache, suite and scenario versions, package version, git commit, date, wall time), then
+  per env and suite the ranking table and per scenario the metrics tables.
 * ``leaderboard.json``: the header and everything aggregated, with every episode's metrics.
 
 Floats are written with 10 significant digits in csv/json (``inf`` as the string "inf"),
@@ -30,7 +30,9 @@ CSV_FIELDS = (
     "n_episodes", "n_ok", "n_success", "metric", "unit", "mean", "std", "min", "max", "seeds",
     "package_version", "commit",
 )
-VOLATILE = ("date", "wall_time_s")  # the only header fields that differ between equal runs
+# the only header fields that differ between runs with equal numbers (a resumed run reuses
+# n_cached episodes from the cache; the csv never shows them)
+VOLATILE = ("date", "wall_time_s", "n_cached")
 
 
 def fnum(x: Any, digits: int = 10) -> str:
@@ -159,6 +161,7 @@ def md_text(header: dict, envs: dict) -> str:
         ("paper seeds", f"{PAPER_SEED_BASE} + i"),
         ("held-out seeds", f"{HELDOUT_SEED_BASE} + i (training uses {TRAINING_SEED_RANGE.start}-{TRAINING_SEED_RANGE.stop - 1})"),
         ("episodes run", h["n_episodes"]),
+        ("episodes from the cache (--resume)", h.get("n_cached", 0)),
         ("date", h["date"]),
         ("wall time (s)", "" if h.get("wall_time_s") is None else f"{h['wall_time_s']:.1f}"),
     ]

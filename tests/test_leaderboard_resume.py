@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import json
+import math
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -42,15 +44,24 @@ def _wait_for(proc: subprocess.Popen, out: Path, n: int, timeout: float = 120.0)
         time.sleep(0.05)
 
 
+CACHED_MD = "| episodes from the cache (--resume) |"
+
+
 def _stable_json(p: Path) -> dict:
     j = json.loads(p.read_text())
     j["protocol"].pop("date")
     j["protocol"].pop("wall_time_s")
+    j["protocol"].pop("n_cached")
     return j
 
 
 def _stable_md(p: Path) -> list[str]:
-    return [ln for ln in p.read_text().splitlines() if not ln.startswith(("| date |", "| wall time (s) |"))]
+    return [ln for ln in p.read_text().splitlines() if not ln.startswith(("| date |", "| wall time (s) |", CACHED_MD))]
+
+
+def _md_cached(p: Path) -> int:
+    (line,) = [ln for ln in p.read_text().splitlines() if ln.startswith(CACHED_MD)]
+    return int(line[len(CACHED_MD):].strip(" |").split()[0])
 
 
 def test_killed_run_then_resume_equals_uninterrupted_run(tmp_path, monkeypatch):
@@ -99,9 +110,11 @@ def test_killed_run_then_resume_equals_uninterrupted_run(tmp_path, monkeypatch):
     assert (out / "leaderboard.csv").read_bytes() == (ref / "leaderboard.csv").read_bytes()
     assert _stable_md(out / "leaderboard.md") == _stable_md(ref / "leaderboard.md")
     assert _stable_json(out / "leaderboard.json") == _stable_json(ref / "leaderboard.json")
+    assert _md_cached(ref / "leaderboard.md") == 0 and _md_cached(out / "leaderboard.md") == res.n_cached
     # a second resume computes nothing
     again = run_leaderboard(_cfg(out, resume=True), progress=False)
     assert again.n_cached == total
+    assert _md_cached(out / "leaderboard.md") == total
 
 
 def test_cache_key_changes_with_what_determines_the_numbers(tmp_path):
@@ -144,3 +157,101 @@ def test_write_interrupted_before_rename_leaves_old_file(tmp_path, monkeypatch, 
     monkeypatch.undo()
     atomic.write_text(target, "new content")
     assert target.read_text() == "new content"
+
+
+# --------------------------------------------------------------- damaged or edited cache files
+def _quick_cfg(out: Path, resume: bool = False) -> LeaderboardConfig:
+    return LeaderboardConfig(envs=["cartpole"], suite="paper", quick=True, workers=1, plots=False, out=str(out),
+                             resume=resume)
+
+
+@pytest.fixture(scope="module")
+def fresh_quick(tmp_path_factory):
+    """One fresh cart-pole paper --quick run (10 episodes): its folder, csv and result."""
+    mp = pytest.MonkeyPatch()
+    mp.setenv("SMC_EVAL_COMMIT", "pinned-for-test")
+    try:
+        out = tmp_path_factory.mktemp("fresh") / "lb"
+        res = run_leaderboard(_quick_cfg(out), progress=False)
+    finally:
+        mp.undo()
+    return out, (out / "leaderboard.csv").read_bytes(), res
+
+
+def _cache_file(out: Path, entry: str, scenario: str = "cartpole_paper_case1") -> Path:
+    for f in sorted((out / "cache").glob("*.json")):
+        t = json.loads(f.read_text())["task"]
+        if t["entry"] == entry and t["scenario"] == scenario:
+            return f
+    raise AssertionError(f"no cache file for {entry} {scenario}")
+
+
+def _edit(f: Path, change, redigest: bool = False) -> None:
+    d = json.loads(f.read_text())
+    change(d)
+    if redigest:  # a consistent entry (digest recomputed): only the plausibility checks can catch it
+        try:
+            from eval.leaderboard import cache_digest
+        except ImportError:  # the code before digests: it accepted any number it could parse
+            return f.write_text(json.dumps(d))
+        d.pop("digest", None)
+        d["digest"] = cache_digest(f.stem, d)
+    f.write_text(json.dumps(d))
+
+
+def _set_iae(v):
+    def change(d):
+        d["metrics"]["iae"] = v
+    return change
+
+
+CORRUPTIONS = {
+    "binary": lambda f: f.write_bytes(b"\x80\x81\xfe\xff binary garbage \x00"),
+    "truncated": lambda f: f.write_text(f.read_text()[:100]),
+    "json_array": lambda f: f.write_text("[1, 2, 3]"),
+    "no_metrics": lambda f: _edit(f, lambda d: d.pop("metrics")),
+    "metrics_not_a_dict": lambda f: _edit(f, lambda d: d.update(metrics=[0.1]), redigest=True),
+    "edited_iae": lambda f: _edit(f, _set_iae(0.001)),  # a hand edit (the old code ranked it higher)
+    "negative_iae": lambda f: _edit(f, _set_iae(-1.0), redigest=True),
+    "infinite_iae": lambda f: _edit(f, _set_iae("inf"), redigest=True),
+    "nan_energy": lambda f: _edit(f, lambda d: d["metrics"].update(energy="nan"), redigest=True),
+    "negative_ci": lambda f: _edit(f, lambda d: d["metrics"].update(ci=-0.5), redigest=True),
+    "string_metric": lambda f: _edit(f, lambda d: d["metrics"].update(mqe="0.1"), redigest=True),
+    "no_digest": lambda f: _edit(f, lambda d: d.pop("digest", None)),  # written before digests existed
+    "other_key": lambda f: f.write_text((f.parent / sorted(p.name for p in f.parent.glob("*.json")
+                                                            if p.name != f.name)[0]).read_text()),
+}
+
+
+@pytest.mark.parametrize("kind", sorted(CORRUPTIONS))
+def test_damaged_cache_entry_is_recomputed_with_a_warning(tmp_path, monkeypatch, capsys, fresh_quick, kind):
+    monkeypatch.setenv("SMC_EVAL_COMMIT", "pinned-for-test")
+    src, csv, full = fresh_quick
+    out = tmp_path / "lb"
+    shutil.copytree(src, out)
+    f = _cache_file(out, "cartpole/tsmc")
+    CORRUPTIONS[kind](f)
+    capsys.readouterr()
+    res = run_leaderboard(_quick_cfg(out, resume=True), progress=False)
+    err = capsys.readouterr().err
+    assert res.n_cached == full.n_tasks - 1  # only the damaged episode was recomputed
+    assert f.name in err and "recomput" in err, err  # a warning naming the file
+    assert (out / "leaderboard.csv").read_bytes() == csv  # the same numbers as the fresh run
+    assert _md_cached(out / "leaderboard.md") == full.n_tasks - 1
+    # the recomputed entry replaced the damaged file: the next resume uses everything, silently
+    res2 = run_leaderboard(_quick_cfg(out, resume=True), progress=False)
+    assert res2.n_cached == full.n_tasks and "warning" not in capsys.readouterr().err
+
+
+def test_fresh_cache_entries_pass_their_own_checks(fresh_quick):
+    """Every metric of a real run is accepted (no false alarm), and a fresh md says 0 from the cache."""
+    from eval.leaderboard import cache_digest
+
+    out, _, full = fresh_quick
+    assert _md_cached(out / "leaderboard.md") == 0
+    for f in (out / "cache").glob("*.json"):
+        d = json.loads(f.read_text())
+        dig = d.pop("digest")
+        assert dig == cache_digest(f.stem, d)
+        assert all(v is None or isinstance(v, (int, float, str)) for v in d["metrics"].values())
+        assert all(math.isfinite(v) for k, v in d["metrics"].items() if k in ("iae", "ise", "mqe", "ci"))
