@@ -11,7 +11,10 @@ It may use only what the environment observes, the nominal model (``env.nominal`
 control period (``env.dt``); never the true parameters or disturbances.
 
 A law written as a module-level pure function can also run compiled on one env when numba
-is installed (``kernel_law``, :mod:`agents.compiled`), with the same floats.
+is installed, with the same floats: the class that owns the law declares it (``kernel_law``,
+``kernel_env``, ``kernel_args``) and :meth:`ComponentPolicy.compiled` hands it to the generic
+compile hook :func:`agents.compiled.make_act`. This base imports no controller and no kernel
+module.
 """
 
 from __future__ import annotations
@@ -52,8 +55,9 @@ class ComponentPolicy:
     name: str = ""
     gains_cls: type | None = None  # the frozen gains dataclass (paper values as defaults)
     nominal_cls: type | None = None  # the nominal-model class this controller is written for
-    # a pure ``law(o, st, gains, model, *rest, xp) -> (u, st')`` that ``law`` calls: on one env
-    # with numba installed it runs compiled as it stands (agents.compiled)
+    # a pure ``law(o, st, gains, model, *rest, xp) -> (u, st')`` that ``law`` calls, declared by
+    # the class that owns it: on one env with numba installed it runs compiled as it stands
+    # (agents.compiled)
     kernel_law = None
     _kernel = _PENDING  # compiled() replaces it per instance
 

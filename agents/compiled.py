@@ -1,18 +1,25 @@
 """Compiled scripted laws (numba): a controller's own pure law function, compiled as it stands.
 
-Imported only when :func:`smc_gym.jit.enabled` and a policy drives one env (not a batch). A
-:class:`~agents.base.ComponentPolicy` subclass opts in with three pieces:
+Imported only when :func:`smc_gym.jit.enabled` and a policy drives one env (not a batch):
+:meth:`agents.base.ComponentPolicy.compiled` calls :func:`make_act`, the one generic compile
+hook, which receives the law function the policy's class declares. Kernels exist only where
+they pay, declared on the class that owns the law (ASOFNTSMC/ASONTSMC, HoverSTWPolicy for
+MSTW/STW), with three pieces:
 
 * ``kernel_law``: a module-level pure function ``law(o, st, gains, model, *rest, xp) ->
   (u, st')`` over components, which its Python ``law`` method also calls (the one copy of
   the equations);
 * ``kernel_env()``: what that function's globals must see compiled (e.g. a module of
   compiled copies of the plant's helpers, made with :func:`smc_gym.jit.compiled_module`);
+  the owning class builds it from its plant's compiled pieces (``agents.<plant>.kernel``,
+  imported by that class on first use; a kernel module imports only downward, never a
+  controller module, and a base that owns no law, :class:`~agents.base.ComponentPolicy` or
+  :class:`~agents.usv.common.USVPolicy`, never imports a kernel module);
 * ``kernel_args()``: ``(gains, model, rest)``, the gains and the nominal model as
   namedtuples (:func:`as_tuple`; numba reads no dataclass) and the other arguments.
 
 :func:`smc_gym.jit.float_backend` is passed as ``xp``. Same floats as the Python law (tests
-in ``tests/test_jit.py``).
+in ``tests/test_jit.py``). This module imports nothing of agents (``tests/test_import_layers.py``).
 """
 
 from __future__ import annotations

@@ -21,6 +21,7 @@ the same applied voltages.
 
 from __future__ import annotations
 
+from collections import namedtuple
 from typing import Any
 
 from agents.base import ComponentPolicy
@@ -32,6 +33,9 @@ from smc_gym.errors import ConfigError
 THETA, THETADOT, THETA_D, THETADOT_D, THETADDOT_D, VOLTAGE = 0, 3, 6, 9, 12, 15
 TORQUE_HIGH = hv.torque_authority()
 _ZERO3 = (0.0, 0.0, 0.0)
+# what stw_law reads of MSTWGains / STWGains, as the compiled law takes it (agents.compiled.as_tuple):
+# made at import, since numba pickles a namedtuple class by name into its on-disk cache index
+GainsTuple = namedtuple("GainsTuple", ["k1", "k2", "lam"])
 
 
 def stw_law(o, s, g, p, dt, s1, s2, voltage_out, xp):
@@ -62,11 +66,14 @@ def stw_law(o, s, g, p, dt, s1, s2, voltage_out, xp):
 
 
 class HoverSTWPolicy(ComponentPolicy):
-    """Base of the (modified) super-twisting laws; subclasses set ``gains_cls`` and the exponents."""
+    """The (modified) super-twisting law :func:`stw_law`; subclasses set ``gains_cls`` and the
+    exponents. It owns the law, so it declares its compiled kernel (``kernel_law``), built from
+    the plant's compiled pieces of :mod:`agents.hover.kernel` (which imports nothing of
+    agents.hover)."""
 
     gains_cls: type | None = None
     nominal_cls = hv.HoverParams  # the base's build() and __init__ check gains and the plant
-    kernel_law = staticmethod(stw_law)  # compiled on one env when numba is installed
+    kernel_law = staticmethod(stw_law)  # the kernel it owns: compiled on one env when numba is installed
 
     def __init__(self, env: Any, gains: Any) -> None:
         super().__init__(env, gains)
@@ -88,7 +95,9 @@ class HoverSTWPolicy(ComponentPolicy):
     def law(self, o, s, xp):
         return stw_law(o, s, self.gains, self.nominal, self.dt, *self.exponents(), self.voltage_out, xp)
 
-    # kernel_law's arguments: stw_law(o, s, gains, nominal, dt, sigma1, sigma2, voltage_out, xp)
+    # kernel_law's arguments: stw_law(o, s, gains, nominal, dt, sigma1, sigma2, voltage_out, xp).
+    # The plant's kernel builder is imported on first use (importing agents.hover stays light); it
+    # imports only downward, never this module
     def kernel_env(self) -> dict:
         from agents.hover import kernel
 
@@ -97,4 +106,4 @@ class HoverSTWPolicy(ComponentPolicy):
     def kernel_args(self) -> tuple:
         from agents.hover import kernel
 
-        return kernel.args(self)
+        return kernel.args(self, GainsTuple)

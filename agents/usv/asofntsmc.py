@@ -18,12 +18,15 @@ Internal states: taubar (3), bh (3), a started flag, the previous a_j of every s
 ASONTSMC (spec 6.2) is the same law with K2 = 0 (:mod:`agents.usv.asontsmc`).
 
 :func:`law` is a pure function over components; on one env with numba installed it runs
-compiled as it stands (:mod:`agents.compiled`, :mod:`agents.usv.kernel`; same floats).
+compiled as it stands (same floats): :class:`ASOFNTSMC` declares it (``kernel_law``, its
+helpers ``kernel_helpers`` and :data:`GainsTuple`), built from the plant's compiled pieces of
+:mod:`agents.usv.kernel` by :mod:`agents.compiled`.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from collections import namedtuple
+from dataclasses import dataclass, fields
 
 from agents.usv.common import USVPolicy, generalized_errors, parse
 from smc_gym.backend import sig
@@ -43,6 +46,11 @@ class ASOFNTSMCGains:
     bh0: tuple[float, float, float] = (0.0, 0.0, 0.0)  # initial adaptive gains [C]
     bh_max: tuple[float, float, float] = (5.0, 0.5, 0.1)  # projection caps [C]
     anti_windup: bool = True  # [C]
+
+
+# the gains as the compiled law reads them (agents.compiled.as_tuple): made at import, since numba
+# pickles a namedtuple class by name into its on-disk cache index
+GainsTuple = namedtuple("GainsTuple", [f.name for f in fields(ASOFNTSMCGains)])
 
 
 def follower_law(o, st, g, p, dt, tmax, n_slots, j_idx, xp):
@@ -137,7 +145,10 @@ def _inner(mix, mdx, sa, sj, s1, s1d, s2, K1, K2, K3, ab, gh, ba, bq, xp):
 class ASOFNTSMC(USVPolicy):
     name = "usv/asofntsmc"
     gains_cls = ASOFNTSMCGains
-    kernel_law = staticmethod(follower_law)  # compiled on one env when numba is installed
+    # the compiled kernel this class owns (on one env when numba is installed, agents.compiled):
+    # follower_law as it stands, with its own helpers compiled alongside
+    kernel_law = staticmethod(follower_law)
+    kernel_helpers = (_surfaces, _inner)
 
     def initial_state(self):
         g = self.gains
@@ -145,3 +156,16 @@ class ASOFNTSMC(USVPolicy):
 
     def law(self, o, st, xp):
         return follower_law(o, st, self.gains, self.p, self.dt, self.tau_max, self.n_slots, self.j_idx, xp)
+
+    # follower_law's arguments: f(o, st, gains, vessel, dt, tau_max, n_slots, j_idx, xp). The
+    # plant's kernel builder is imported on first use (importing agents.usv stays light); it
+    # imports only downward, never this module
+    def kernel_env(self) -> dict:
+        from agents.usv import kernel
+
+        return kernel.env(self.kernel_helpers)
+
+    def kernel_args(self) -> tuple:
+        from agents.usv import kernel
+
+        return kernel.args(self, GainsTuple)

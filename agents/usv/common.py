@@ -64,7 +64,13 @@ def generalized_errors(eta, etad, a, slots):
 
 
 class USVPolicy(ComponentPolicy):
-    """Base of the follower controllers: one instance per agent."""
+    """Base of the follower controllers: one instance per agent.
+
+    It owns no law and so no compiled kernel: a subclass whose law runs compiled declares it
+    (``kernel_law``, e.g. :class:`agents.usv.asofntsmc.ASOFNTSMC`) and builds it from the
+    plant's compiled pieces in :mod:`agents.usv.kernel`, which imports this module, never the
+    other way round.
+    """
 
     gains_cls: type = object
 
@@ -96,17 +102,6 @@ class USVPolicy(ComponentPolicy):
         self.j_idx = self.nominal.jerk_index
         self.state: list = []
         self.reset()
-
-    # a kernel_law's arguments: f(o, st, gains, vessel, dt, tau_max, n_slots, j_idx, xp)
-    def kernel_env(self) -> dict:
-        from agents.usv import kernel
-
-        return kernel.env()
-
-    def kernel_args(self) -> tuple:
-        from agents.usv import kernel
-
-        return kernel.args(self)
 
     def reset(self, indices: Any = None) -> None:
         """Reset all internal states, or those of the selected envs of a batch.

@@ -1,10 +1,13 @@
-"""What the compiled USV follower laws need (:mod:`agents.compiled`; numba, one env).
+"""The USV plant's compiled pieces for a follower law that runs compiled (:mod:`agents.compiled`;
+numba, one env).
 
-Nothing here restates a law: the law of the policy class (``kernel_law``, e.g.
-:func:`agents.usv.asofntsmc.follower_law`) is compiled as it stands with compiled copies of
-the observation parsing of :mod:`agents.usv.common`, the law's per-component helpers,
-:func:`smc_gym.backend.sig` and the nominal model of :mod:`smc_gym.dynamics.usv`; this module
-makes those copies and the namedtuples that carry the gains and the vessel model.
+Nothing here restates a law, and nothing here knows one: the class that owns a law declares it
+(``kernel_law``, e.g. :func:`agents.usv.asofntsmc.follower_law` on
+:class:`~agents.usv.asofntsmc.ASOFNTSMC`, with its own helpers and its gains' namedtuple) and
+builds its kernel with :func:`env` and :func:`args`. This module imports only downward (the
+observation parsing of :mod:`agents.usv.common`, :func:`smc_gym.backend.sig`, the nominal
+model of :mod:`smc_gym.dynamics.usv`), never a controller module: it makes compiled copies of
+those pieces and the namedtuple that carries the vessel model.
 """
 
 from __future__ import annotations
@@ -13,7 +16,7 @@ import functools
 from collections import namedtuple
 
 from agents.compiled import as_tuple, dataclass_fields
-from agents.usv import asofntsmc, common
+from agents.usv import common
 from smc_gym import backend, jit
 from smc_gym.dynamics import usv as dyn
 
@@ -21,20 +24,21 @@ from smc_gym.dynamics import usv as dyn
 DYN_HELPERS = ("rot", "rot_t", "m_mul", "minv_mul", "s_mul", "c_mul", "dbar_mul", "n_body", "jn_mul", "m_eta_mul",
                "m_eta_inv_mul", "m_eta_inv_dot_mul", "n_eta", "n_eta_dot")
 
-GainsTuple = namedtuple("GainsTuple", dataclass_fields(asofntsmc.ASOFNTSMCGains))
 VesselTuple = namedtuple("VesselTuple", dataclass_fields(dyn.USVParams, "det"))
 
 
 @functools.cache
-def env() -> dict:
-    """The compiled names a follower law's globals refer to."""
+def env(helpers: tuple = ()) -> dict:
+    """The compiled names a follower law's globals refer to: the shared parsing, ``sig``, the
+    nominal model as ``dyn``, and ``helpers``, the law's own per-component functions (declared
+    by the class that owns the law), compiled with ``sig``."""
     parts = jit.compiled_copies([common.parse, common.generalized_errors, backend.sig])
-    # the per-component helpers of the ASOFNTSMC/ASONTSMC law
-    helpers = jit.compiled_copies([asofntsmc._surfaces, asofntsmc._inner], {"sig": parts["sig"]})
-    return {"dyn": jit.compiled_module(dyn, DYN_HELPERS), **parts, **helpers}
+    own = jit.compiled_copies(list(helpers), {"sig": parts["sig"]})
+    return {"dyn": jit.compiled_module(dyn, DYN_HELPERS), **parts, **own}
 
 
-def args(policy) -> tuple:
-    """(gains, vessel, (dt, tau_max, n_slots, j_idx)) of a follower policy, as the law takes them."""
+def args(policy, gains_tuple) -> tuple:
+    """(gains, vessel, (dt, tau_max, n_slots, j_idx)) of a follower policy, as a follower law
+    takes them; ``gains_tuple`` is the namedtuple class of the law's gains."""
     rest = (float(policy.dt), tuple(float(v) for v in policy.tau_max), int(policy.n_slots), int(policy.j_idx))
-    return as_tuple(GainsTuple, policy.gains), as_tuple(VesselTuple, policy.p, det=policy.p.det), rest
+    return as_tuple(gains_tuple, policy.gains), as_tuple(VesselTuple, policy.p, det=policy.p.det), rest
