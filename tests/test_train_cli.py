@@ -201,10 +201,10 @@ def test_action_penalty_pulls_residual_to_zero():
 
 
 def test_best_model_exported_with_the_statistics_saved_with_it(tmp_path):
-    """best_model.zip pairs with vecnormalize_best.pkl (saved at the new best), never with the
-    run's final vecnormalize.pkl: evaluations at 0 and 1024 steps, then 512 more training steps
+    """best_model.zip pairs with vecnormalize_best.npz (saved at the new best), never with the
+    run's final vecnormalize.npz: evaluations at 0 and 1024 steps, then 512 more training steps
     that keep updating the running statistics."""
-    import pickle
+    from train.checkpoint import read_npz
 
     out = tmp_path / "run"
     args = {"env": RID, "algo": "ppo", "timesteps": 1536, "seed": 1, "n_envs": 2, "out": str(out),
@@ -213,15 +213,16 @@ def test_best_model_exported_with_the_statistics_saved_with_it(tmp_path):
             "eval_freq": 1024, "checkpoint_freq": 0, "progress": False}
     _, code = runner.train(args, argv=["test"])
     assert code == 0
-    best = pickle.loads((out / runner.BEST_VECNORMALIZE).read_bytes())
-    final = pickle.loads((out / "vecnormalize.pkl").read_bytes())
-    assert best.obs_rms.count < final.obs_rms.count  # statistics of the moment of the best
-    assert not np.allclose(best.obs_rms.mean, final.obs_rms.mean)
+    # plain .npz statistics (no pickle): train.checkpoint.vecnormalize_arrays
+    best = read_npz(out / runner.BEST_VECNORMALIZE)
+    final = read_npz(out / runner.FINAL_VECNORMALIZE)
+    assert best["obs_count"] < final["obs_count"]  # statistics of the moment of the best
+    assert not np.allclose(best["obs_mean"], final["obs_mean"])
     d_best = json.loads((runner.export_policy(out, tmp_path / "b", model_file="best_model.zip") / "policy.json").read_text())
     d_final = json.loads((runner.export_policy(out, tmp_path / "f") / "policy.json").read_text())
-    np.testing.assert_array_equal(d_best["obs_norm"]["mean"], best.obs_rms.mean)
-    np.testing.assert_array_equal(d_best["obs_norm"]["var"], best.obs_rms.var)
-    np.testing.assert_array_equal(d_final["obs_norm"]["mean"], final.obs_rms.mean)
+    np.testing.assert_array_equal(d_best["obs_norm"]["mean"], best["obs_mean"])
+    np.testing.assert_array_equal(d_best["obs_norm"]["var"], best["obs_var"])
+    np.testing.assert_array_equal(d_final["obs_norm"]["mean"], final["obs_mean"])
     assert d_best["obs_norm_file"] == runner.BEST_VECNORMALIZE
     hist = json.loads((out / "evaluations.json").read_text())
     assert [h["timesteps"] for h in hist] == [0, 1024]  # the starting policy is a candidate too
@@ -230,7 +231,7 @@ def test_best_model_exported_with_the_statistics_saved_with_it(tmp_path):
     assert d_final["model_timesteps"] == d_final["timesteps"] >= 1536
     # a normalised best model without its statistics is refused, not silently paired
     (out / runner.BEST_VECNORMALIZE).unlink()
-    with pytest.raises(ConfigError, match="vecnormalize_best.pkl"):
+    with pytest.raises(ConfigError, match="vecnormalize_best.npz"):
         runner.export_policy(out, tmp_path / "c", model_file="best_model.zip")
 
 

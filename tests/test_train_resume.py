@@ -113,10 +113,9 @@ def test_sac_checkpoint_holds_replay_buffer_and_resumes(tmp_path):
     proc.communicate(timeout=120)
     assert proc.returncode == 128 + signal.SIGINT
     d = ck.latest_checkpoint(out)
-    assert (d / "replay_buffer.pkl").exists()
-    model = SAC.load(d / "model.zip", device="cpu")
-    model.load_replay_buffer(d / "replay_buffer.pkl")
-    assert model.replay_buffer.size() > 0
+    assert (d / ck.REPLAY_BUFFER).exists() and not list(d.glob("*.pkl"))  # plain arrays, no pickle
+    rb = ck.read_npz(d / ck.REPLAY_BUFFER)
+    assert int(rb["pos"]) > 0 and rb["observations"].shape[0] == int(rb["pos"])
     r = _resume(out, timeout=600)
     assert r.returncode == 0, r.stderr[-2000:]
     _check_finished(out, SAC, total)

@@ -11,7 +11,9 @@ A residual id trains a correction to its base SMC (``--base`` picks another regi
 controller); a plain id trains pure RL; ``usv_formation_v0`` trains one parameter-shared
 residual policy over all USV followers. Training episodes use seeds from range(0, 900);
 evaluation uses the fixed seeds 900.. (see :mod:`train.runner`). Exit status: 0 when done,
-128 + signal number after SIGINT/SIGTERM (a checkpoint was saved: resume with ``--resume``).
+128 + signal number after SIGINT/SIGTERM (a checkpoint was saved: resume with ``--resume``),
+2 for a bad flag or hyperparameter (one line ``smc-train: error: ...``, nothing trained, no run
+folder made; see :mod:`train.validate`).
 """
 
 from __future__ import annotations
@@ -110,6 +112,9 @@ def main(argv: list[str] | None = None) -> int:
     from smc_gym.errors import SmcGymError
 
     try:
+        from train.validate import check_args
+
+        check_args(dataclasses.asdict(args))  # before anything is built (the config is checked by runner.train)
         return _run(args, argv, cmd, runner)
     except SmcGymError as exc:  # a usage/config problem: say what and how to fix, no traceback
         print(f"smc-train: error: {exc}", file=sys.stderr)

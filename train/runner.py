@@ -17,11 +17,22 @@ Run folder::
     <run>/config.yml      the exact resolved config (hyperparameters + run keys)
     <run>/run.json        command line, args, seeds, versions, git commit, wall time,
                           timesteps, status, final evaluation metrics, resume records
-    <run>/model.zip       the final model (SB3)
-    <run>/best_model.zip  the best model by evaluation return (or select_by)
+    <run>/model.zip       the final model (SB3 zip layout)
+    <run>/model.zip.json  its plain-JSON sidecar for the leaderboard (eval.checkpoints keys:
+                          env id, residual base/scale/period, obs_indices, rescale_action,
+                          net_arch, VecNormalize obs_mean/obs_var/clip_obs/epsilon)
+    <run>/vecnormalize.npz  the final VecNormalize statistics (when normalize is on)
+    <run>/best_model.zip  the best model by evaluation return (or select_by), with
+                          best_model.zip.json and vecnormalize_best.npz saved at that moment
     <run>/evaluations.json  every periodic evaluation
     <run>/checkpoints/    periodic + on-signal checkpoints (train.checkpoint)
     <run>/tb/             TensorBoard logs, only when tensorboard is importable
+
+Nothing in a run folder is unpickled when smc-train reads it back (``--resume``,
+:func:`export_policy`): weights through ``torch.load(weights_only=True)``, everything else
+JSON or ``.npz`` with ``allow_pickle=False`` (a run folder is untrusted input). A resumed run
+continues the very same training (see :mod:`train.checkpoint`): stopped at a checkpoint and
+resumed, it ends bit-identical to the uninterrupted run.
 """
 
 from __future__ import annotations
@@ -44,6 +55,7 @@ import smc_gym
 from smc_gym.errors import ConfigError
 from train import checkpoint as ck
 from train.config import dump_yaml, resolve_config, split_config
+from train.validate import check_run
 
 MULTIAGENT_IDS = ("usv_formation_v0",)
 
@@ -337,7 +349,8 @@ def train_env_fn(spec: dict[str, Any], run: dict[str, Any], rank: int, seed: int
         env = envs[0] if len(envs) == 1 else ScenarioMixture(envs)
         lo, hi = run.get("train_seed_range") or (0, 900)
         env = SeedRange(env, int(lo), int(hi), seed=np.random.SeedSequence([seed, rank]).generate_state(1)[0])
-        return Monitor(env)
+        # outermost: records the episode so that a checkpoint can put the env back mid-episode
+        return ck.EpisodeRecorder(Monitor(env))
 
     return _make
 
@@ -405,10 +418,11 @@ class Evaluator:
             return a
 
         rows = []
-        for sc, seed in self.plan:
-            m = self.episode(self.envs[sc], predict, seed)
-            m.update(scenario=sc, seed=seed)
-            rows.append(m)
+        with ck.rng_preserved():  # an evaluation never changes what the training draws
+            for sc, seed in self.plan:
+                m = self.episode(self.envs[sc], predict, seed)
+                m.update(scenario=sc, seed=seed)
+                rows.append(m)
         out = {k: float(np.mean([r[k] for r in rows])) for k in ("return", "iae", "ci")}
         out["return_std"] = float(np.std([r["return"] for r in rows]))
         # every episode's relative change counts alike (a 0.002 deg^2 track next to a 12 deg^2
@@ -418,27 +432,77 @@ class Evaluator:
         return out
 
 
-BEST_VECNORMALIZE = "vecnormalize_best.pkl"
+BEST_VECNORMALIZE = "vecnormalize_best.npz"
+FINAL_VECNORMALIZE = "vecnormalize.npz"
 
 
 def vecnormalize_file(model_file: str) -> str:
     """The VecNormalize statistics that belong to ``model_file`` of a run folder:
-    ``best_model.zip`` -> ``vecnormalize_best.pkl`` (saved with it at the new best),
-    ``model.zip`` -> ``vecnormalize.pkl`` (saved at the end), and a checkpoint's
-    ``checkpoints/step_N/model.zip`` -> the ``vecnormalize.pkl`` beside it."""
+    ``best_model.zip`` -> ``vecnormalize_best.npz`` (saved with it at the new best),
+    ``model.zip`` -> ``vecnormalize.npz`` (saved at the end). Plain ``.npz`` arrays
+    (``obs_mean``, ``obs_var``, ``obs_count``, ``ret_*``, ``clip_obs``, ``epsilon``), read with
+    ``allow_pickle=False``; a checkpoint keeps its own in ``arrays.npz``."""
     p = Path(model_file)
-    return str(p.parent / (BEST_VECNORMALIZE if p.name == "best_model.zip" else "vecnormalize.pkl"))
+    return str(p.parent / (BEST_VECNORMALIZE if p.name == "best_model.zip" else FINAL_VECNORMALIZE))
 
 
 def save_vecnormalize(model: Any, path: Path) -> bool:
-    """Pickle the model's VecNormalize wrapper (atomically) if it has one; True if written."""
-    import pickle
-
+    """The model's VecNormalize statistics as ``.npz`` (atomically) if it has one; True if written."""
     vn = ck._vecnormalize(model.get_env()) if model.get_env() is not None else None
     if vn is None:
         return False
-    ck.atomic_write(path, lambda f: pickle.dump(vn, f))
+    ck.atomic_write_npz(path, ck.vecnormalize_arrays(vn))
     return True
+
+
+def read_vecnormalize(path: Path) -> dict[str, Any]:
+    """``{mean, var, epsilon, clip_obs}`` of a run's statistics file (no pickle is read)."""
+    a = ck.read_npz(path)
+    try:
+        return {"mean": a["obs_mean"].astype(np.float64).tolist(), "var": a["obs_var"].astype(np.float64).tolist(),
+                "epsilon": float(a["epsilon"]), "clip_obs": float(a["clip_obs"])}
+    except KeyError as exc:
+        raise ck.UnsafeRunFileError(f"{path}: no {exc} array (not a statistics file of smc-train)") from exc
+
+
+def sidecar(spec: dict[str, Any], cfg: dict[str, Any], algo: str, norm: dict[str, Any] | None) -> dict[str, Any] | None:
+    """The plain-JSON ``<zip>.json`` the leaderboard reads (:mod:`eval.checkpoints`): how the
+    model acts (env id, residual base/scale/period, observation selection, action rescaling)
+    and the observation statistics that belong to it. None for the multi-agent route (its
+    parameter-shared observation is not a single-env checkpoint's)."""
+    if spec["kind"] == "multiagent":
+        return None
+    pk = dict(cfg.get("policy_kwargs") or {})
+    d: dict[str, Any] = {"env_id": spec["env_id"], "residual": spec["kind"] == "residual", "algo": algo.upper()}
+    if pk.get("net_arch") is not None:
+        d["net_arch"] = pk["net_arch"]
+    if isinstance(pk.get("activation_fn"), str):
+        d["activation_fn"] = pk["activation_fn"].lower()
+    if spec["kind"] == "residual":
+        d.update(base=spec["base"], scale=[float(x) for x in spec["scale"]], agent_period=int(spec["agent_period"]),
+                 base_action_in_obs=bool(cfg.get("base_action_in_obs", True)))
+    else:
+        d["rescale_action"] = bool(cfg.get("rescale_action", True))
+    if cfg.get("obs_indices") is not None:
+        d["obs_indices"] = [int(i) for i in cfg["obs_indices"]]
+    if norm is not None:
+        d.update(obs_mean=norm["mean"], obs_var=norm["var"], clip_obs=norm["clip_obs"], epsilon=norm["epsilon"])
+    return d
+
+
+def save_model_files(model: Any, run_dir: Path, name: str, spec: dict[str, Any], cfg: dict[str, Any], algo: str) -> None:
+    """``<name>`` (SB3 zip) with its statistics (``.npz``) and its sidecar ``<name>.json``:
+    statistics and sidecar are written first, so a new zip never pairs with older statistics."""
+    stats = run_dir / vecnormalize_file(name)
+    norm = None
+    if save_vecnormalize(model, stats):
+        vn = ck._vecnormalize(model.get_env())
+        norm = {"mean": vn.obs_rms.mean.tolist(), "var": vn.obs_rms.var.tolist(),
+                "epsilon": float(vn.epsilon), "clip_obs": float(vn.clip_obs)}
+    side = sidecar(spec, cfg, algo, norm)
+    if side is not None:
+        ck.atomic_write_json(run_dir / (name + ".json"), side)
+    ck.atomic_write_path(run_dir / name, model.save)
 
 
 def make_wall_limit_callback(limit_s: float | None, elapsed: Callable[[], float]):
@@ -473,7 +537,14 @@ def selection_score(rec: dict[str, Any], select_by: str = "return") -> float:
 
 
 def make_eval_callback(run_dir: Path, evaluator: Evaluator, every: int, stopper: ck.GracefulExit,
-                       select_by: str = "return"):
+                       select_by: str = "return", restore: dict[str, Any] | None = None,
+                       save_best: Callable[[Any], None] | None = None):
+    """Periodic evaluation (at rollout ends, every ``every`` timesteps) and ``best_model.zip``.
+
+    ``restore`` is the callback's state saved in the checkpoint resumed from (``get_state``:
+    evaluations done, best score, step of the last evaluation): the history in
+    evaluations.json is cut back to the checkpoint's and the schedule continues as if never
+    interrupted. Without it (a new run) the history starts empty."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     if select_by not in SELECT_BY:  # fail before training, not at the first evaluation
@@ -483,12 +554,25 @@ def make_eval_callback(run_dir: Path, evaluator: Evaluator, every: int, stopper:
         def __init__(self) -> None:
             super().__init__()
             self.last = 0
-            path = run_dir / "evaluations.json"
-            self.history = json.loads(path.read_text()) if path.exists() else []
-            self.best = max((selection_score(h, select_by) for h in self.history), default=-np.inf)
+            self.history: list[dict[str, Any]] = []
+            self.best = -np.inf
+            self.restored = restore is not None
+            if restore is not None:
+                path = run_dir / "evaluations.json"
+                hist = ck.read_json(path) if path.exists() else []
+                if not isinstance(hist, list):
+                    raise ck.UnsafeRunFileError(f"{path}: not a JSON list of evaluations")
+                self.history = hist[: int(restore.get("n_evals", 0))]
+                self.best = -np.inf if restore.get("best") is None else float(restore["best"])
+                self.last = int(restore.get("last", 0))
+
+        def get_state(self) -> dict[str, Any]:
+            return {"n_evals": len(self.history), "best": None if not np.isfinite(self.best) else float(self.best),
+                    "last": int(self.last)}
 
         def _on_training_start(self) -> None:
-            self.last = self.num_timesteps
+            if not self.restored:
+                self.last = self.num_timesteps
             if every and self.num_timesteps == 0 and not self.history:
                 # the starting point (e.g. a warm start) is a candidate for best_model too
                 self._evaluate()
@@ -497,7 +581,9 @@ def make_eval_callback(run_dir: Path, evaluator: Evaluator, every: int, stopper:
             return True
 
         def _on_rollout_end(self) -> None:
-            if not every or self.num_timesteps - self.last < every or stopper.requested:
+            # also after a signal: the stop comes at the next rollout start, and a resumed
+            # run must find this evaluation done, as an uninterrupted one would
+            if not every or self.num_timesteps - self.last < every:
                 return
             self.last = self.num_timesteps
             self._evaluate()
@@ -514,10 +600,14 @@ def make_eval_callback(run_dir: Path, evaluator: Evaluator, every: int, stopper:
             score = selection_score(rec, select_by)
             if score > self.best:
                 self.best = score
-                # the observation statistics the best model was evaluated (and trained) with:
-                # written first, so a best_model.zip never pairs with older statistics
-                save_vecnormalize(self.model, run_dir / BEST_VECNORMALIZE)
-                ck.atomic_write_path(run_dir / "best_model.zip", self.model.save)
+                # the observation statistics the best model was evaluated (and trained) with,
+                # in its .npz and its sidecar: written first, so a best_model.zip never pairs
+                # with older statistics
+                if save_best is not None:
+                    save_best(self.model)
+                else:
+                    save_vecnormalize(self.model, run_dir / BEST_VECNORMALIZE)
+                    ck.atomic_write_path(run_dir / "best_model.zip", self.model.save)
 
     return _Eval()
 
@@ -650,6 +740,7 @@ def train(args: dict[str, Any], argv: list[str] | None = None) -> tuple[Path, in
         cfg["n_envs"] = int(args["n_envs"])
     if not cfg.get("train_scenarios"):
         cfg["train_scenarios"] = default_train_scenarios(plant_of(spec["env_id"]))
+    check_run(args, spec, cfg)  # flags, hyperparameters, run keys, envs: refused before the run folder exists
     run_dir = Path(args["out"]) if args.get("out") else default_run_dir(args["env"], args["algo"], int(args["seed"]))
     if (run_dir / "run.json").exists():
         raise ConfigError(f"{run_dir} already holds a run; continue it with `smc-train --resume {run_dir}`")
@@ -682,20 +773,54 @@ def train(args: dict[str, Any], argv: list[str] | None = None) -> tuple[Path, in
     return run_dir, _run_segment(run_dir, meta, cfg, args, resume=False)
 
 
-def resume(run_dir: str | Path, argv: list[str] | None = None, overrides: dict[str, Any] | None = None) -> tuple[Path, int]:
-    """Continue ``run_dir`` from its last checkpoint until its requested total timesteps."""
+# flags --resume may change: they do not change what is trained (``timesteps`` sets a new total)
+RESUME_MAY_CHANGE = ("progress", "vec", "threads", "timesteps")
+
+
+def _same_flag(key: str, recorded: Any, given: Any) -> bool:
+    if key == "out" and recorded is not None and given is not None:
+        return Path(str(recorded)).resolve() == Path(str(given)).resolve()
+    if isinstance(recorded, (list, tuple)) or isinstance(given, (list, tuple)):
+        return list(recorded or []) == list(given or [])
+    return recorded == given
+
+
+def _read_run(run_dir: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     import yaml
 
-    run_dir = Path(run_dir)
     try:
-        meta = json.loads((run_dir / "run.json").read_text())
-        cfg = yaml.safe_load((run_dir / "config.yml").read_text())
+        meta = ck.read_json(run_dir / "run.json")
+        cfg = yaml.safe_load((run_dir / "config.yml").read_text(encoding="utf-8"))
     except FileNotFoundError as exc:
         raise ConfigError(f"{run_dir} is not a run folder (no run.json/config.yml)") from exc
+    except yaml.YAMLError as exc:
+        raise ck.UnsafeRunFileError(f"{run_dir / 'config.yml'}: not plain YAML: {exc}") from exc
+    if not isinstance(meta, dict) or not isinstance(cfg, dict) or not isinstance(meta.get("spec"), dict):
+        raise ck.UnsafeRunFileError(f"{run_dir}: run.json/config.yml are not smc-train's mappings")
+    return meta, cfg
+
+
+def resume(run_dir: str | Path, argv: list[str] | None = None, overrides: dict[str, Any] | None = None) -> tuple[Path, int]:
+    """Continue ``run_dir`` from its last checkpoint until its requested total timesteps.
+
+    ``overrides`` are the flags given with ``--resume`` (only those given): ``progress``,
+    ``vec``, ``threads`` and ``timesteps`` (a new total) may change; any other flag must equal
+    the run's recorded value (accepted then), a conflicting one is refused. A run with no
+    complete checkpoint (it crashed before its first) is started afresh from its recorded
+    config, saying so on stderr."""
+    run_dir = Path(run_dir)
+    meta, cfg = _read_run(run_dir)
     args = dict(meta["args"])
-    overrides = dict(overrides or {})
+    overrides = {k: v for k, v in dict(overrides or {}).items() if k != "resume" and v is not None}
+    conflicts = [(k, args.get(k), v) for k, v in overrides.items()
+                 if k not in RESUME_MAY_CHANGE and not _same_flag(k, args.get(k), v)]
+    if conflicts:
+        said = "; ".join(f"--{k.replace('_', '-')} {v!r} (recorded: {old!r})" for k, old, v in conflicts)
+        raise ConfigError(f"{run_dir}: --resume continues the run as it was started; these flags conflict with its "
+                          f"recorded values: {said}. Drop them (only --timesteps, --vec, --threads, --no-progress may "
+                          f"change), or start a new run with another --out")
     new_total = overrides.pop("timesteps", None)
-    args.update(overrides)
+    args.update({k: v for k, v in overrides.items() if k in RESUME_MAY_CHANGE})
     rec = {"at": _now(), "command": " ".join(argv if argv is not None else sys.argv),
            "from_checkpoint": None, "from_timesteps": None}
     if new_total is not None and int(new_total) != int(cfg["n_timesteps"]):
@@ -721,24 +846,29 @@ def _run_segment(run_dir: Path, meta: dict[str, Any], cfg: dict[str, Any], args:
     n_envs = int(cfg.get("n_envs") or 1)
     venv = build_vec_env(spec, run, seed, n_envs, args.get("vec") or "dummy")
     tb = str(run_dir / "tb") if tensorboard_available() else None
+    state: dict[str, Any] = {}
     try:
         venv = wrap_normalize(venv, run, float(algo_kw.get("gamma", 0.99)))
+        # the model is always built from the run's config, as a new run builds it; a
+        # checkpoint then only brings back its tensors and plain data (nothing unpickled)
+        model = build_model(algo, algo_kw, run, venv, seed, tb)
+        ckpt = ck.latest_checkpoint(run_dir) if resume else None
+        if resume and ckpt is None:
+            print(f"smc-train: {run_dir} has no complete checkpoint (it stopped before its first one): "
+                  f"starting it afresh from its recorded config", file=sys.stderr)
+            meta["resumes"][-1].update(restarted_fresh=True, from_timesteps=0)
+            for stale in ("evaluations.json", "best_model.zip", "best_model.zip.json", BEST_VECNORMALIZE):
+                (run_dir / stale).unlink(missing_ok=True)
+            resume = False
         if resume:
-            ckpt = ck.latest_checkpoint(run_dir)
-            if ckpt is None:
-                raise ConfigError(f"{run_dir}: no complete checkpoint to resume from")
-            model, state = ck.load_checkpoint(_algo_cls(algo), ckpt, venv)
-            if tb:
-                model.tensorboard_log = tb
+            state = ck.load_checkpoint(model, ckpt, venv)
             meta["resumes"][-1].update(from_checkpoint=ckpt.name, from_timesteps=int(model.num_timesteps))
             # wall time up to the checkpoint (a SIGKILLed segment never wrote its own record)
             meta["wall_time_s"] = float(state.get("wall_time_s", meta.get("wall_time_s", 0.0)))
-        else:
-            model = build_model(algo, algo_kw, run, venv, seed, tb)
-            if run.get("warm_start"):
-                meta["warm_start"] = _warm_start(model, venv, run["warm_start"], spec, seed)
-                # a run interrupted from here resumes from the warm-started weights
-                ck.save_checkpoint(model, run_dir, {"wall_time_s": time.time() - t0})
+        elif run.get("warm_start"):
+            meta["warm_start"] = _warm_start(model, venv, run["warm_start"], spec, seed)
+            # a run interrupted from here resumes from the warm-started weights
+            ck.save_checkpoint(model, run_dir, {"wall_time_s": time.time() - t0, "eval": None})
         ck.atomic_write_json(run_dir / "run.json", meta)
         target = int(cfg["n_timesteps"])
         if spec["kind"] == "multiagent":
@@ -748,39 +878,47 @@ def _run_segment(run_dir: Path, meta: dict[str, Any], cfg: dict[str, Any], args:
         else:
             evaluator = Evaluator(spec, run)
         elapsed_before = float(meta.get("wall_time_s", 0.0))
-
-        def extra() -> dict[str, Any]:
-            return {"wall_time_s": elapsed_before + time.time() - t0}
-
         from stable_baselines3.common.callbacks import CallbackList
 
-        wall_cb = make_wall_limit_callback(run.get("max_wall_time_s"), lambda: extra()["wall_time_s"])
+        eval_cb = make_eval_callback(run_dir, evaluator, int(args.get("eval_freq") or 0), stopper,
+                                     select_by=str(run.get("select_by") or "return"), restore=state.get("eval"),
+                                     save_best=lambda m: save_model_files(m, run_dir, "best_model.zip", spec, cfg, algo))
+
+        def extra() -> dict[str, Any]:
+            return {"wall_time_s": elapsed_before + time.time() - t0, "eval": eval_cb.get_state()}
+
+        wall_cb = make_wall_limit_callback(run.get("max_wall_time_s"), lambda: elapsed_before + time.time() - t0)
+        noise = state.get("action_noise")
         cbs = CallbackList([
-            ck.make_callbacks(run_dir, int(args.get("checkpoint_freq") or 0), stopper, extra),
-            make_eval_callback(run_dir, evaluator, int(args.get("eval_freq") or 0), stopper,
-                               select_by=str(run.get("select_by") or "return")),
+            ck.make_callbacks(run_dir, int(args.get("checkpoint_freq") or 0), stopper, extra,
+                              on_training_start=lambda m: ck.restore_action_noise(m, noise)),
+            eval_cb,
             wall_cb,
         ])
         remaining = target - int(model.num_timesteps)
         start_steps = int(model.num_timesteps)
+        stopped_at: Path | None = None
         if remaining > 0 and not stopper.requested:
-            model.learn(remaining, callback=cbs, reset_num_timesteps=not resume,
-                        progress_bar=bool(args.get("progress", True)), tb_log_name="run")
+            try:
+                model.learn(remaining, callback=cbs, reset_num_timesteps=not resume,
+                            progress_bar=bool(args.get("progress", True)), tb_log_name="run")
+            except ck.StopAtBoundary as stop:  # a signal: checkpoint saved at the rollout boundary
+                stopped_at = stop.checkpoint
         if wall_cb.hit:
             meta["stopped_at_wall_limit"] = {"max_wall_time_s": float(run["max_wall_time_s"]),
                                              "timesteps": int(model.num_timesteps)}
         seg = {"start_timesteps": start_steps, "end_timesteps": int(model.num_timesteps),
                "wall_time_s": time.time() - t0, "started": _dt.datetime.fromtimestamp(t0, _dt.timezone.utc).isoformat(timespec="seconds")}
-        if stopper.requested:
-            ckpt = ck.save_checkpoint(model, run_dir, extra())
+        finished = int(model.num_timesteps) >= target or wall_cb.hit
+        if stopped_at is not None or (stopper.requested and not finished):
+            ckpt = stopped_at or ck.save_checkpoint(model, run_dir, extra())
             meta["status"] = "interrupted"
             seg["stopped_by_signal"] = int(stopper.signum)
             seg["checkpoint"] = ckpt.name
             code = stopper.exit_code
         else:
             ck.save_checkpoint(model, run_dir, extra())
-            ck.atomic_write_path(run_dir / "model.zip", model.save)
-            save_vecnormalize(model, run_dir / "vecnormalize.pkl")
+            save_model_files(model, run_dir, "model.zip", spec, cfg, algo)
             final = evaluator(model)
             meta["final_eval"] = final
             meta["status"] = "done"
@@ -798,37 +936,72 @@ def _run_segment(run_dir: Path, meta: dict[str, Any], cfg: dict[str, Any], args:
 
 
 # ------------------------------------------------------------------------------ shipping
+def _policy_class(algo: str):
+    if algo == "ppo":
+        from stable_baselines3.common.policies import ActorCriticPolicy
+
+        return ActorCriticPolicy
+    if algo == "sac":
+        from stable_baselines3.sac.policies import SACPolicy
+
+        return SACPolicy
+    from stable_baselines3.td3.policies import TD3Policy
+
+    return TD3Policy
+
+
 def export_policy(run_dir: str | Path, dest: str | Path, model_file: str = "model.zip", plant: str | None = None) -> Path:
     """Write a shipped-policy folder (see :mod:`agents.learned`) from a finished run.
 
     ``policy.pth`` holds the policy's state_dict only (tensors, loadable with
     ``torch.load(weights_only=True)``); ``policy.json`` the plain description needed to
-    rebuild it; ``run.json``/``config.yml`` are copied from the run.
+    rebuild it; ``run.json``/``config.yml`` are copied from the run. Reads only safe formats:
+    the zip's ``policy.pth`` through ``torch.load(weights_only=True)`` into a policy built
+    fresh (strict), ``num_timesteps`` as plain JSON, the statistics from ``.npz``.
     """
     import hashlib
     import shutil
 
     import torch
-    import yaml
 
     run_dir, dest = Path(run_dir), Path(dest)
-    meta = json.loads((run_dir / "run.json").read_text())
-    cfg = yaml.safe_load((run_dir / "config.yml").read_text())
+    meta, cfg = _read_run(run_dir)
     spec, algo = meta["spec"], meta["algo"]
-    model = _algo_cls(algo).load(run_dir / model_file, device="cpu")
+    if algo not in ("ppo", "sac", "td3"):
+        raise ck.UnsafeRunFileError(f"{run_dir / 'run.json'}: unknown algo {algo!r}")
+    zpath = run_dir / model_file
+    params, _ = ck.read_zip_tensors(zpath)
+    if spec["kind"] == "multiagent":
+        from train.multiagent import make_residual_parallel
+
+        par = make_residual_parallel(spec, cfg, (cfg.get("train_scenarios") or [None])[0], training=False)
+        a0 = par.possible_agents[0]
+        obs_dim, act_dim = int(par.observation_space(a0).shape[0]), int(par.action_space(a0).shape[0])
+    else:
+        env = make_single_env(spec, (cfg.get("train_scenarios") or [None])[0], cfg, training=False)
+        obs_dim, act_dim = int(env.observation_space.shape[0]), int(env.action_space.shape[0])
+        env.close()
     pk = dict(cfg.get("policy_kwargs") or {})
     for k in ("use_sde",):
         if k in cfg:
             pk[k] = cfg[k]
     if algo == "ppo" and cfg.get("use_sde"):
         pk.setdefault("full_std", True)
+    obs_space = gym.spaces.Box(-np.inf, np.inf, shape=(obs_dim,), dtype=np.float64)
+    act_space = gym.spaces.Box(-1.0, 1.0, shape=(act_dim,), dtype=np.float32)
+    pol = _policy_class(algo)(obs_space, act_space, lambda _: 0.0, **policy_kwargs(pk))
+    try:
+        pol.load_state_dict(params["policy"], strict=True)
+    except RuntimeError as exc:
+        raise ck.UnsafeRunFileError(f"{zpath}: its policy weights do not fit the run's config "
+                                    f"({str(exc).splitlines()[0][:300]})") from exc
     desc: dict[str, Any] = {
         "format": 1,
         "plant": plant or plant_of(spec["env_id"]),
         "kind": "rl" if spec["kind"] == "rl" else "residual",
         "algo": algo,
-        "obs_dim": int(model.observation_space.shape[0]),
-        "act_dim": int(model.action_space.shape[0]),
+        "obs_dim": obs_dim,
+        "act_dim": act_dim,
         "policy_kwargs": pk,
         "obs_indices": cfg.get("obs_indices"),
         "obs_norm": None,
@@ -836,7 +1009,7 @@ def export_policy(run_dir: str | Path, dest: str | Path, model_file: str = "mode
         "model_file": model_file,
         "timesteps": int(meta.get("timesteps", 0)),
         # the model's own count when it was saved (a best_model.zip may be the warm start: 0)
-        "model_timesteps": int(model.num_timesteps),
+        "model_timesteps": int(ck.zip_num_timesteps(zpath) or 0),
     }
     if spec["kind"] != "rl":
         desc["residual"] = {"base": spec["base"], "scale": spec.get("scale"), "agent_period": spec.get("agent_period", 1),
@@ -846,20 +1019,21 @@ def export_policy(run_dir: str | Path, dest: str | Path, model_file: str = "mode
         desc["env_id"] = smc_gym.RESIDUAL_ENVS[spec["env_id"]][0] if spec["env_id"] in smc_gym.RESIDUAL_ENVS else spec["env_id"]
     else:
         desc["env_id"] = spec["env_id"]
-    vn_path = run_dir / vecnormalize_file(model_file)
     if cfg.get("normalize"):
-        import pickle
-
+        in_ckpt = (zpath.parent / ck.ARRAYS).exists() and zpath.parent.parent.name == ck.CKPT_DIR
+        vn_path = zpath.parent / ck.ARRAYS if in_ckpt else run_dir / vecnormalize_file(model_file)
         if not vn_path.exists():
             raise ConfigError(f"{run_dir}: {model_file} was trained on normalised observations but "
                               f"{vn_path.name} (its statistics) is missing")
-        with open(vn_path, "rb") as f:  # the run's own file
-            vn = pickle.load(f)
+        if in_ckpt:
+            a = {k[3:]: v for k, v in ck.read_npz(vn_path).items() if k.startswith("vn_")}
+            desc["obs_norm"] = {"mean": a["obs_mean"].tolist(), "var": a["obs_var"].tolist(),
+                                "epsilon": float(a["epsilon"]), "clip_obs": float(a["clip_obs"])}
+        else:
+            desc["obs_norm"] = read_vecnormalize(vn_path)
         desc["obs_norm_file"] = vn_path.name
-        desc["obs_norm"] = {"mean": vn.obs_rms.mean.tolist(), "var": vn.obs_rms.var.tolist(),
-                            "epsilon": float(vn.epsilon), "clip_obs": float(vn.clip_obs)}
     dest.mkdir(parents=True, exist_ok=True)
-    state = {k: v.detach().cpu().clone() for k, v in model.policy.state_dict().items()}
+    state = {k: v.detach().cpu().clone() for k, v in pol.state_dict().items()}
     ck.atomic_write(dest / "policy.pth", lambda f: torch.save(state, f))
     desc["sha256"] = hashlib.sha256((dest / "policy.pth").read_bytes()).hexdigest()
     ck.atomic_write_json(dest / "policy.json", desc)
