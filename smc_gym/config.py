@@ -9,11 +9,89 @@ error names the key, what was given and what is allowed.
 from __future__ import annotations
 
 import math
+import numbers
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
+import numpy as np
+
 from smc_gym.errors import ConfigError, check_keys
+
+# Bounds of the time settings every env shares (dt, duration, substeps).
+DT_MAX = 1.0  # control period (s): every plant here needs far less
+DURATION_MAX = 1.0e6  # episode horizon (s), about 11.6 days
+MAX_EPISODE_STEPS = 10**9  # round(duration / dt): the step counter and t = k dt stay exact
+SUBSTEPS_MAX = 10_000  # RK4 sub-steps per control period
+
+
+def is_real(value: Any) -> bool:
+    """A real number: Python int/float or a numpy integer/float, never a bool."""
+    return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+
+
+def real_in(name: str, value: Any, where: str, low: float, high: float, *, low_open: bool = True,
+            unit: str = "") -> float:
+    """``float(value)`` if ``value`` is a finite real number in (low, high] (or [low, high])."""
+    rng = f"{'(' if low_open else '['}{low!r}, {high!r}]{' ' + unit if unit else ''}"
+    if not is_real(value):
+        raise ConfigError(f"{where}: {name} must be a number in {rng}, got {value!r}")
+    try:
+        v = float(value)
+    except OverflowError:
+        v = math.inf
+    if not math.isfinite(v) or v > high or v < low or (low_open and v == low):
+        raise ConfigError(f"{where}: {name}={value!r} is out of range; allowed: a finite number in {rng}")
+    return v
+
+
+def integer_in(name: str, value: Any, where: str, low: int, high: int) -> int:
+    """``int(value)`` for a Python/numpy integer (or an integral float) in [low, high]."""
+    rng = f"[{low}, {high}]"
+    if not is_real(value):
+        raise ConfigError(f"{where}: {name} must be an integer in {rng}, got {value!r}")
+    if isinstance(value, numbers.Integral):
+        v = int(value)
+    else:
+        f = float(value)
+        if not (math.isfinite(f) and f.is_integer()):
+            raise ConfigError(f"{where}: {name} must be an integer in {rng}, got the non-integral {value!r}")
+        v = int(f)
+    if not low <= v <= high:
+        raise ConfigError(f"{where}: {name}={value!r} is out of range; allowed: an integer in {rng}")
+    return v
+
+
+def check_dt(value: Any, where: str) -> float:
+    """The control period (s): a finite number in (0, DT_MAX]."""
+    return real_in("dt", value, where, 0.0, DT_MAX, unit="s")
+
+
+def check_duration(value: Any, where: str) -> float:
+    """An episode horizon (s): a finite number in (0, DURATION_MAX]."""
+    return real_in("duration", value, where, 0.0, DURATION_MAX, unit="s")
+
+
+def check_substeps(value: Any, where: str) -> int:
+    """RK4 sub-steps per control period: an integer in [1, SUBSTEPS_MAX]."""
+    return integer_in("substeps", value, where, 1, SUBSTEPS_MAX)
+
+
+def episode_steps(duration: float, dt: float, where: str) -> int:
+    """Control steps of an episode, ``round(duration / dt)``: needs dt <= duration and at most
+    MAX_EPISODE_STEPS steps (the checked values of :func:`check_duration`/:func:`check_dt`)."""
+    if dt > duration:
+        raise ConfigError(
+            f"{where}: dt={dt!r} s is longer than duration={duration!r} s; allowed: dt <= duration "
+            "(an episode has at least one control step)"
+        )
+    n = duration / dt
+    if n > MAX_EPISODE_STEPS + 0.5:
+        raise ConfigError(
+            f"{where}: duration / dt = {duration!r} / {dt!r} gives {n:.3g} steps; allowed: at most "
+            f"{MAX_EPISODE_STEPS} steps (a longer dt or a shorter duration)"
+        )
+    return max(1, int(round(n)))
 
 
 @dataclass(frozen=True)
@@ -54,26 +132,36 @@ class Param:
                 )
             return value
         if k in ("float", "int"):
-            if isinstance(value, bool) or not isinstance(value, (int, float)):
+            if not is_real(value):
                 raise ConfigError(f"{where}: {name} must be a number, got {value!r}; expected {self.describe()}")
-            if k == "int" and int(value) != value:
-                raise ConfigError(f"{where}: {name} must be an integer, got {value!r}")
-            v = int(value) if k == "int" else float(value)
+            if k == "int":
+                if isinstance(value, numbers.Integral):
+                    v = int(value)
+                else:
+                    f = float(value)
+                    if not (math.isfinite(f) and f.is_integer()):
+                        raise ConfigError(f"{where}: {name} must be an integer, got {value!r}; expected {self.describe()}")
+                    v = int(f)
+            else:
+                v = _to_float(name, value, where)
             self._check_range(name, v, where)
             return v
         if k == "vector":
-            if isinstance(value, (int, float)) and not isinstance(value, bool):
-                value = (float(value),) * (self.length or 1)
+            if is_real(value):
+                value = (_to_float(name, value, where),) * (self.length or 1)
+            if isinstance(value, np.ndarray) and value.ndim == 1:
+                value = value.tolist()
             if not isinstance(value, Sequence) or isinstance(value, str):
                 raise ConfigError(f"{where}: {name} must be a sequence of {self.length} numbers, got {value!r}")
             if self.length is not None and len(value) != self.length:
                 raise ConfigError(f"{where}: {name} must have {self.length} entries, got {len(value)}")
             out = []
             for x in value:
-                if isinstance(x, bool) or not isinstance(x, (int, float)):
+                if not is_real(x):
                     raise ConfigError(f"{where}: {name} entries must be numbers, got {x!r}")
-                self._check_range(name, float(x), where)
-                out.append(float(x))
+                fx = _to_float(name, x, where)
+                self._check_range(name, fx, where)
+                out.append(fx)
             return tuple(out)
         raise AssertionError(f"unknown Param kind {k!r}")
 
@@ -92,6 +180,13 @@ class Param:
         if self.kind == "vector":
             return f"{self.length} numbers in {rng}{extra}{none}"
         return f"a {self.kind} in {rng}{extra}{none}"
+
+
+def _to_float(name: str, value: Any, where: str) -> float:
+    try:
+        return float(value)
+    except OverflowError:  # an int beyond the float range
+        raise ConfigError(f"{where}: {name} must be finite, got {value!r}") from None
 
 
 def resolve_settings(

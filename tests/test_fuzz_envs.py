@@ -71,6 +71,8 @@ def test_fuzz_steps_stay_finite(env_id, data):
         if info["control"].shape == hi.shape:  # the applied control respects the actuator limits
             assert np.all(np.abs(info["control"]) <= hi * (1 + 1e-9)), (a, info["control"])
         if term or trunc:
+            with pytest.raises(gym.error.ResetNeeded):  # a finished episode is never stepped on
+                env.step(a)
             break
 
 
@@ -119,6 +121,8 @@ def test_fuzz_usv_parallel_env(data):
             assert _finite(obs[a]) and np.isfinite(rew[a])
             _check_info(infos[a])
             assert np.all(np.abs(infos[a]["control"]) <= hi * (1 + 1e-9))
+    with pytest.raises(gym.error.ResetNeeded):
+        env.step({a: np.zeros(3) for a in env.possible_agents})
     env.reset(seed=0)
     bad = data.draw(st.sampled_from([np.array([np.nan, 0, 0]), np.zeros(4), "x"]), label="bad")
     with pytest.raises(ValueError):

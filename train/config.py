@@ -24,6 +24,11 @@ constructor keywords:
 Overrides: ``--config FILE`` (a YAML file with the same layout, or a flat mapping applied to
 the env's entry) and ``--set key=value`` (value parsed as YAML; dotted keys reach nested
 mappings: ``policy_kwargs.net_arch=[32,32]``).
+
+Every YAML here (hyperparameter files, ``--config``, ``--set`` values, a run's ``config.yml``)
+is read by smc_gym's one safe loader (:mod:`smc_gym.yamlio`): plain data only, no anchors or
+aliases, bounded size, ``3e-4`` read as a number, errors naming the file. :func:`dump_yaml`
+writes without anchors/aliases, so :func:`load_yaml_file` reads a run's ``config.yml`` back.
 """
 
 from __future__ import annotations
@@ -32,9 +37,11 @@ import copy
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from smc_gym.errors import ConfigError
+from smc_gym.yamlio import SafeLoader, load_yaml, load_yaml_file
+from smc_gym.yamlio import dump_yaml as _dump_text
+
+__all__ = ["SafeLoader", "dump_yaml", "load_yaml_file", "parse_value", "resolve_config"]
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 ALGOS = ("ppo", "sac", "td3")
@@ -101,11 +108,8 @@ RUN_DEFAULTS: dict[str, Any] = {
 
 def parse_value(text: str) -> Any:
     """A ``--set`` value: YAML scalar/list/mapping (``3e-4``, ``[64, 64]``, ``true``, ``tanh``)."""
-    try:
-        v = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise ConfigError(f"--set value {text!r} is not valid YAML: {exc}") from exc
-    # YAML 1.1 reads "3e-4" as a string; accept it as a float like the zoo's !!float
+    v = load_yaml(text, f"--set value {text!r}")
+    # a plain string that Python reads as a float (e.g. "inf") is taken as that float
     if isinstance(v, str):
         try:
             return float(v)
@@ -135,10 +139,9 @@ def apply_set(cfg: dict[str, Any], items: list[str]) -> dict[str, Any]:
 
 
 def _load_yaml(path: Path) -> dict[str, Any]:
-    try:
-        data = yaml.safe_load(path.read_text()) or {}
-    except FileNotFoundError as exc:
-        raise ConfigError(f"config file {str(path)!r} not found") from exc
+    if not path.is_file():
+        raise ConfigError(f"config file {str(path)!r} not found")
+    data = load_yaml_file(path) or {}
     if not isinstance(data, dict):
         raise ConfigError(f"{path}: top level must be a mapping (env id -> hyperparameters)")
     return data
@@ -198,6 +201,7 @@ def split_config(cfg: dict[str, Any]) -> tuple[dict[str, Any], dict[str, Any]]:
 
 
 def dump_yaml(cfg: dict[str, Any], path: Path) -> None:
+    """Write a run's config (no anchors/aliases: a shared value is written out each time)."""
     from train.checkpoint import atomic_write_text
 
-    atomic_write_text(path, yaml.safe_dump(cfg, sort_keys=True))
+    atomic_write_text(path, _dump_text(cfg, sort_keys=True))

@@ -12,6 +12,12 @@ of pure hooks written over state components with a backend ``xp`` (see
 * ``step``: action validation (shape, numeric, finite -> else ``InvalidActionError``, a
   ``ValueError``), clipping to the action Box, RK4 with ``substeps`` sub-steps and the
   control held, sensors, reward, divergence check, truncation at the scenario's duration;
+* time settings (:mod:`smc_gym.config`): ``dt`` in (0, 1] s, ``duration`` in (0, 1e6] s with
+  dt <= duration and at most 1e9 steps, ``substeps`` an integer in [1, 10 000] (Python or
+  numpy integers; a non-integral float is refused), else ``ConfigError`` at construction;
+  the scenario's reference must have one channel per tracked state (``position_index``);
+* a step before the first ``reset`` or after the episode ended (terminated or truncated)
+  raises ``gymnasium.error.ResetNeeded``;
 * ``info``: ``t``, ``state``, ``reference``, ``control``, ``disturbance`` (+ plant extras),
   every value a fresh array. After step k: ``t = t_(k+1)``, ``state`` and ``reference`` at
   ``t_(k+1)``, ``control`` the u applied over ``[t_k, t_(k+1))``.
@@ -31,7 +37,14 @@ import numpy as np
 from gymnasium import spaces
 
 from smc_gym.backend import SCALAR
-from smc_gym.config import Param, resolve_settings
+from smc_gym.config import (
+    Param,
+    check_dt,
+    check_duration,
+    check_substeps,
+    episode_steps,
+    resolve_settings,
+)
 from smc_gym.dynamics.integrators import rk4
 from smc_gym.envs.rendering import MatplotlibRenderer
 from smc_gym.errors import ConfigError, InvalidActionError
@@ -107,12 +120,11 @@ class SMCEnv(gym.Env):
         self.cfg: dict[str, Any] = resolve_settings(
             self.schema, self.scenario.settings, kwargs, f"{self.env_id} (scenario {self.scenario.name!r})"
         )
-        self.dt = float(_positive("dt", self.default_dt if dt is None else dt, self.env_id))
-        self.duration = float(_positive("duration", self.scenario.duration if duration is None else duration, self.env_id))
-        self.substeps = int(self.default_substeps if substeps is None else substeps)
-        if self.substeps < 1:
-            raise ConfigError(f"{self.env_id}: substeps must be an integer >= 1, got {substeps!r}")
-        self.max_steps = max(1, int(round(self.duration / self.dt)))
+        where = f"{self.env_id} (scenario {self.scenario.name!r})"
+        self.dt = check_dt(self.default_dt if dt is None else dt, where)
+        self.duration = check_duration(self.scenario.duration if duration is None else duration, where)
+        self.substeps = check_substeps(self.default_substeps if substeps is None else substeps, where)
+        self.max_steps = episode_steps(self.duration, self.dt, where)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(f"{self.env_id}: render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode
@@ -122,6 +134,12 @@ class SMCEnv(gym.Env):
             raise ConfigError(
                 f"{self.env_id}: scenario {self.scenario.name!r} initial_state has {n0} entries, "
                 f"expected {len(self.state_names)} ({', '.join(self.state_names)})"
+            )
+        n_ref, n_pos = getattr(self.scenario.reference, "n", None), len(self.position_index)
+        if self.position_index and n_ref != n_pos:
+            raise ConfigError(
+                f"{self.env_id}: scenario {self.scenario.name!r} reference has {n_ref} channels, expected "
+                f"{n_pos} (the reference of {', '.join(self.state_names[i] for i in self.position_index)})"
             )
         self._configure()  # plant: parameters, limits (from self.cfg)
         high = np.asarray(self.action_high(), dtype=np.float64)
@@ -135,6 +153,7 @@ class SMCEnv(gym.Env):
         # |x_i| above this ends the episode as diverged (1e300 where no bound is documented)
         self._bound_list = tuple(self.state_bounds) if self.state_bounds else (1e300,) * len(self.state_names)
         self._m = high.shape[0]
+        self._over: bool | None = None  # None: never reset; True: the episode has ended
         self._k = 0
         self._t = 0.0
         self._x: list[float] = []
@@ -227,6 +246,7 @@ class SMCEnv(gym.Env):
         self._noise_i = 0
         self._k = 0
         self._t = 0.0
+        self._over = False
         self._x = [float(v) for v in x0]
         self._u = [0.0] * self._m
         self._aux = self._init_aux(self._x, self._ep, self._noise(), SCALAR)
@@ -238,8 +258,8 @@ class SMCEnv(gym.Env):
         return obs, self._info()
 
     def step(self, action):
-        if not self._x:
-            raise gym.error.ResetNeeded(f"{self.env_id}: call reset() before step()")
+        if self._over is not False:
+            raise gym.error.ResetNeeded(self._reset_needed())
         u = action_list(action, self._act_low, self._act_high, self._lo_list, self._hi_list, self.env_id)
         t0 = self._t
         u, aux = self._actuate(u, t0, self._aux, self._ep, SCALAR)
@@ -257,6 +277,7 @@ class SMCEnv(gym.Env):
                 info = self._info(control=u, t=t1)
                 info["diverged"] = True
                 info["termination"] = reason
+                self._over = True
                 return self._last_obs.copy(), 0.0, True, False, info
         u_prev = self._u
         self._x = x_new
@@ -271,10 +292,13 @@ class SMCEnv(gym.Env):
             info = self._info()
             info["diverged"] = True
             info["termination"] = "non_finite"
+            self._over = True
             return self._last_obs.copy(), 0.0, True, False, info
         obs = np.array(comps, dtype=np.float64)
         self._last_obs = obs
         truncated = self._k >= self.max_steps and not terminated
+        if terminated or truncated:
+            self._over = True
         info = self._info()
         if terminated:
             info["termination"] = "task"
@@ -285,6 +309,14 @@ class SMCEnv(gym.Env):
         return obs, reward, terminated, truncated, info
 
     # ------------------------------------------------------------------------- internals
+    def _reset_needed(self) -> str:
+        if self._over is None:
+            return f"{self.env_id}: call reset() before step()"
+        return (
+            f"{self.env_id}: the episode has ended (terminated or truncated at t = {self._k * self.dt:.6g} s, "
+            f"step {self._k} of {self.max_steps}); call reset() before step()"
+        )
+
     def _actuate(self, u: list, t, aux: list, ep, xp) -> tuple[list, list]:
         """Actuator model between the clipped action and the plant, decided once per step at t_k.
 
@@ -360,8 +392,3 @@ class SMCEnv(gym.Env):
             self._renderer.close()
             self._renderer = None
 
-
-def _positive(name: str, value: Any, env_id: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise ConfigError(f"{env_id}: {name} must be a finite number > 0 (s), got {value!r}")
-    return value

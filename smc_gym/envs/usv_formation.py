@@ -18,7 +18,14 @@ from pettingzoo import ParallelEnv
 
 from smc_gym import jit
 from smc_gym.backend import SCALAR
-from smc_gym.config import Param, resolve_settings
+from smc_gym.config import (
+    Param,
+    check_dt,
+    check_duration,
+    check_substeps,
+    episode_steps,
+    resolve_settings,
+)
 from smc_gym.dynamics import usv as dyn
 from smc_gym.dynamics.integrators import rk4
 from smc_gym.envs.base import validate_action
@@ -186,7 +193,8 @@ class USVFormationParallelEnv(ParallelEnv):
 
     ## Episode End
 
-    Truncated for all agents at the scenario's duration (30 s = 3000 steps). A non-finite
+    Truncated for all agents at the scenario's duration (30 s = 3000 steps); a step after
+    the episode ended (or before the first reset) raises ``gymnasium.error.ResetNeeded``. A non-finite
     state or one beyond ``STATE_BOUNDS`` terminates all agents (``infos[a]["diverged"]``
     True) and the last finite observations are returned.
 
@@ -241,12 +249,15 @@ class USVFormationParallelEnv(ParallelEnv):
         self.scenario = sc
         where = f"{self.env_id} (scenario {sc.name!r})"
         self.cfg = resolve_settings(self.schema, sc.settings, kwargs, where)
-        self.dt = float(_positive("dt", self.default_dt if dt is None else dt, where))
-        self.duration = float(_positive("duration", sc.duration if duration is None else duration, where))
-        self.substeps = self.default_substeps if substeps is None else substeps
-        if isinstance(self.substeps, bool) or not isinstance(self.substeps, int) or self.substeps < 1:
-            raise ConfigError(f"{where}: substeps must be an integer >= 1, got {substeps!r}")
-        self.max_steps = max(1, int(round(self.duration / self.dt)))
+        if not hasattr(sc, "n_followers"):
+            raise ConfigError(
+                f"{where}: a USV scenario needs the formation (graph and offsets); build it with "
+                "smc_gym.scenarios.usv.formation_scenario"
+            )
+        self.dt = check_dt(self.default_dt if dt is None else dt, where)
+        self.duration = check_duration(sc.duration if duration is None else duration, where)
+        self.substeps = check_substeps(self.default_substeps if substeps is None else substeps, where)
+        self.max_steps = episode_steps(self.duration, self.dt, where)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(f"{where}: render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode
@@ -357,11 +368,20 @@ class USVFormationParallelEnv(ParallelEnv):
 
     def step(self, actions: dict):
         if not self.agents:
-            raise gym.error.ResetNeeded(f"{self.env_id}: no live agents; call reset() before step()")
+            raise gym.error.ResetNeeded(self.reset_needed_message())
         agents = self.agents
         obs, rewards, terminated, truncated, infos = self._step(self._check_actions(actions))
         return (self._per_agent(obs), dict(zip(agents, rewards)), dict.fromkeys(agents, terminated),
                 dict.fromkeys(agents, truncated), infos)
+
+    def reset_needed_message(self) -> str:
+        """Why a step is refused: never reset, or the episode (every agent) has ended."""
+        if not self._x:
+            return f"{self.env_id}: call reset() before step()"
+        return (
+            f"{self.env_id}: the episode has ended (terminated or truncated at t = {self._t:.6g} s, "
+            f"step {self._k} of {self.max_steps}; no live agents); call reset() before step()"
+        )
 
     def _per_agent(self, flat: np.ndarray) -> dict:
         """{agent: its observation}, views of the flat array of all agents' observations."""
@@ -581,9 +601,4 @@ class USVFormationParallelEnv(ParallelEnv):
             self._renderer.close()
             self._renderer = None
 
-
-def _positive(name: str, value: Any, where: str) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or value <= 0:
-        raise ConfigError(f"{where}: {name} must be a finite number > 0, got {value!r}")
-    return value
 

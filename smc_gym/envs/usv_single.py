@@ -94,6 +94,10 @@ class USVFormationGymEnv(gym.Env):
         return self.par.duration
 
     @property
+    def substeps(self) -> int:
+        return self.par.substeps
+
+    @property
     def max_steps(self) -> int:
         return self.par.max_steps
 
@@ -105,7 +109,7 @@ class USVFormationGymEnv(gym.Env):
 
     def step(self, action):
         if not self.par.agents:
-            raise gym.error.ResetNeeded(f"{self.env_id}: call reset() before step()")
+            raise gym.error.ResetNeeded(self.par.reset_needed_message().replace(self.par.env_id, self.env_id, 1))
         try:
             u = action_list(action, self._act_low, self._act_high, self._lo_list, self._hi_list, self.env_id)
         except InvalidActionError as exc:

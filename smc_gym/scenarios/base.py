@@ -18,7 +18,11 @@ from typing import Any
 import numpy as np
 
 from smc_gym.backend import SCALAR
+from smc_gym.config import check_duration
 from smc_gym.errors import ConfigError
+
+DESCRIPTION_MAX = 10_000  # characters of a scenario's description
+NAME_MAX = 200  # characters of a scenario's name and version
 
 
 def _finite_tuple(name: str, values: Sequence[float], where: str) -> tuple[float, ...]:
@@ -69,6 +73,40 @@ class UniformState:
 
 
 # ------------------------------------------------------------------------------- references
+def _channels(where: str, **fields: Any) -> int:
+    """Every field a non-empty sequence with the same number of channels as the first; returns it."""
+    n = None
+    first = None
+    for name, v in fields.items():
+        try:
+            m = len(v)
+        except TypeError:
+            raise ConfigError(f"{where}: {name} must be a non-empty sequence of numbers, got {v!r}") from None
+        if m == 0:
+            raise ConfigError(f"{where}: {name} must be a non-empty sequence of numbers (one per channel), got {v!r}")
+        if n is None:
+            n, first = m, name
+        elif m != n:
+            raise ConfigError(
+                f"{where}: {name} has {m} entries but {first} has {n}; allowed: one entry per channel ({n})"
+            )
+    return n or 0
+
+
+def _step_times(times: Any, where: str) -> None:
+    """Step times: finite, times[0] = 0, strictly increasing."""
+    try:
+        ts = [float(t) for t in times]
+    except (TypeError, ValueError):
+        raise ConfigError(f"{where}: times must be a list of numbers, got {times!r}") from None
+    if not ts or not all(math.isfinite(t) for t in ts):
+        raise ConfigError(f"{where}: times must be a non-empty list of finite numbers (s), got {times!r}")
+    if ts[0] != 0.0:
+        raise ConfigError(f"{where}: times[0] must be 0 (values[0] holds from t = 0), got {times!r}")
+    if any(b <= a for a, b in zip(ts, ts[1:])):
+        raise ConfigError(f"{where}: times must be strictly increasing (s), got {times!r}")
+
+
 class Reference:
     """Base of references: ``__call__(t, xp) -> (r, rdot, rddot)``, each a list of components.
 
@@ -89,6 +127,9 @@ class ConstantReference(Reference):
     """r(t) = values for t >= 0 (a step at t = 0 when the initial state differs)."""
 
     values: tuple[float, ...]
+
+    def __post_init__(self):
+        _channels("ConstantReference", values=self.values)
 
     @property
     def n(self) -> int:
@@ -114,6 +155,7 @@ class SineReference(Reference):
             object.__setattr__(self, "phase", (0.0,) * n)
         if not self.offset:
             object.__setattr__(self, "offset", (0.0,) * n)
+        _channels("SineReference", amplitude=self.amplitude, omega=self.omega, phase=self.phase, offset=self.offset)
 
     @property
     def n(self) -> int:
@@ -138,6 +180,23 @@ class StepSequence(Reference):
     times: tuple[float, ...]
     values: tuple[tuple[float, ...], ...]
 
+    def __post_init__(self):
+        where = "StepSequence"
+        _step_times(self.times, where)
+        try:
+            rows = len(self.values)
+        except TypeError:
+            raise ConfigError(f"{where}: values must be a list of value lists, one per step time, got {self.values!r}") from None
+        if rows != len(self.times):
+            raise ConfigError(
+                f"{where}: times has {len(self.times)} entries but values has {rows}; allowed: one value list "
+                "per step time (values[j] holds on [times[j], times[j+1]))"
+            )
+        n = _channels(where, **{"values[0]": self.values[0]})
+        for j, row in enumerate(self.values):
+            if len(row) != n:
+                raise ConfigError(f"{where}: values[{j}] has {len(row)} entries, values[0] has {n}; allowed: the same number for every step")
+
     @property
     def n(self) -> int:
         return len(self.values[0])
@@ -158,6 +217,13 @@ class RandomSteps(Reference):
     times: tuple[float, ...]
     low: tuple[float, ...]
     high: tuple[float, ...]
+
+    def __post_init__(self):
+        where = "RandomSteps"
+        _step_times(self.times, where)
+        _channels(where, low=self.low, high=self.high)
+        if any(a > b for a, b in zip(self.low, self.high)):
+            raise ConfigError(f"{where}: need low <= high in every channel, got low={self.low!r}, high={self.high!r}")
 
     @property
     def n(self) -> int:
@@ -200,9 +266,16 @@ class Scenario:
     def __post_init__(self):
         if not isinstance(self.name, str) or not self.name:
             raise ConfigError(f"Scenario: name must be a non-empty string, got {self.name!r}")
-        d = self.duration
-        if isinstance(d, bool) or not isinstance(d, (int, float)) or not math.isfinite(d) or d <= 0:
-            raise ConfigError(f"Scenario {self.name!r}: duration must be a finite number > 0 (s), got {d!r}")
+        if len(self.name) > NAME_MAX:
+            raise ConfigError(f"Scenario: name must be at most {NAME_MAX} characters, got {len(self.name)}")
+        check_duration(self.duration, f"Scenario {self.name!r}")
+        if not isinstance(self.description, str) or len(self.description) > DESCRIPTION_MAX:
+            got = f"{len(self.description)} characters" if isinstance(self.description, str) else repr(type(self.description).__name__)
+            raise ConfigError(
+                f"Scenario {self.name!r}: description must be a plain string of at most {DESCRIPTION_MAX} characters, got {got}"
+            )
+        if not isinstance(self.version, str) or len(self.version) > NAME_MAX:
+            raise ConfigError(f"Scenario {self.name!r}: version must be a string of at most {NAME_MAX} characters, got {self.version!r:.80}")
         if not hasattr(self.initial_state, "sample"):
             raise ConfigError(f"Scenario {self.name!r}: initial_state must be FixedState or UniformState")
         if not isinstance(self.reference, Reference):

@@ -15,10 +15,16 @@ is optional)::
     #          {type: random_steps, times: [0, 10], low: [...], high: [...]}
     settings: {disturbance_scale: 0.5}   # env kwargs; checked against the env's schema by gym.make
 
-Unknown keys, wrong types, non-finite numbers and non-positive durations raise
-:class:`~smc_gym.errors.ConfigError` naming the key and the allowed values. A plant's own
-settings (e.g. the USV graph) are validated by its env's schema at construction, also before
-any simulation.
+Unknown keys, wrong types, non-finite numbers, durations outside (0, 1e6] s, a
+``description`` that is not a plain string of at most 10 000 characters, and inconsistent
+references (channel lists of different lengths, ``times`` and ``values`` of different lengths,
+step times not starting at 0 or not strictly increasing, ``low > high``) raise
+:class:`~smc_gym.errors.ConfigError` naming the key and the allowed values. A reference with
+another number of channels than the plant tracks is refused by ``gym.make``. A plant's own
+settings are validated by its env's schema at construction, also before any simulation.
+
+Files are read with :func:`smc_gym.yamlio.load_yaml_file`: plain data only, no anchors or
+aliases, at most 256 KiB; ``1e-3`` is a number; every error names the file.
 """
 
 from __future__ import annotations
@@ -28,8 +34,11 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from smc_gym.config import check_duration, is_real
 from smc_gym.errors import ConfigError
 from smc_gym.scenarios.base import (
+    DESCRIPTION_MAX,
+    NAME_MAX,
     ConstantReference,
     FixedState,
     RandomSteps,
@@ -63,9 +72,15 @@ def _keys(d: Any, allowed: set[str], required: set[str], where: str) -> None:
 
 def _numbers(v: Any, where: str, depth: int = 1) -> tuple:
     if depth == 0:
-        if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        if not is_real(v):
             raise ConfigError(f"{where}: expected a finite number, got {v!r}")
-        return float(v)  # type: ignore[return-value]
+        try:
+            f = float(v)
+        except OverflowError:
+            f = math.inf
+        if not math.isfinite(f):
+            raise ConfigError(f"{where}: expected a finite number, got {v!r}")
+        return f  # type: ignore[return-value]
     if not isinstance(v, (list, tuple)) or not v:
         raise ConfigError(f"{where}: expected a non-empty list of numbers, got {v!r}")
     return tuple(_numbers(x, f"{where}[{i}]", depth - 1) for i, x in enumerate(v))
@@ -74,15 +89,21 @@ def _numbers(v: Any, where: str, depth: int = 1) -> tuple:
 def scenario_from_dict(d: Mapping[str, Any]) -> Scenario:
     """Build a :class:`Scenario` from plain data (see the module docstring)."""
     _keys(d, _TOP, _REQUIRED, "scenario")
-    where = f"scenario {d.get('name')!r}"
     name = d["name"]
-    if not isinstance(name, str) or not name:
-        raise ConfigError(f"scenario: 'name' must be a non-empty string, got {name!r}")
-    if d["plant"] not in PLANTS:
-        raise ConfigError(f"{where}: 'plant' must be one of {list(PLANTS)}, got {d['plant']!r}")
+    if not isinstance(name, str) or not name or len(name) > NAME_MAX:
+        raise ConfigError(f"scenario: 'name' must be a non-empty string of at most {NAME_MAX} characters, got {name!r:.80}")
+    where = f"scenario {name!r}"
+    if not isinstance(d["plant"], str) or d["plant"] not in PLANTS:
+        raise ConfigError(f"{where}: 'plant' must be one of {list(PLANTS)}, got {d['plant']!r:.80}")
     dur = d["duration"]
-    if isinstance(dur, bool) or not isinstance(dur, (int, float)) or not math.isfinite(dur) or dur <= 0:
-        raise ConfigError(f"{where}: 'duration' must be a finite number > 0 (s), got {dur!r}")
+    check_duration(dur, where)
+    desc = d.get("description", "")
+    if not isinstance(desc, str) or len(desc) > DESCRIPTION_MAX:
+        got = f"a string of {len(desc)} characters" if isinstance(desc, str) else type(desc).__name__
+        raise ConfigError(f"{where}: 'description' must be a plain string of at most {DESCRIPTION_MAX} characters, got {got}")
+    version = d.get("version", "1")
+    if isinstance(version, bool) or not isinstance(version, (str, int, float)) or len(str(version)) > NAME_MAX:
+        raise ConfigError(f"{where}: 'version' must be a short string (or number), got {version!r:.80}")
     ist = d["initial_state"]
     _keys(ist, {"fixed", "uniform"}, set(), f"{where}: initial_state")
     if len(ist) != 1:
@@ -95,7 +116,7 @@ def scenario_from_dict(d: Mapping[str, Any]) -> Scenario:
         x0 = UniformState(_numbers(u["low"], f"{where}: initial_state.uniform.low"),
                           _numbers(u["high"], f"{where}: initial_state.uniform.high"))
     ref = d["reference"]
-    if not isinstance(ref, Mapping) or ref.get("type") not in _REFS:
+    if not isinstance(ref, Mapping) or not isinstance(ref.get("type"), str) or ref.get("type") not in _REFS:
         raise ConfigError(f"{where}: reference.type must be one of {sorted(_REFS)}, got {getattr(ref, 'get', lambda k: ref)('type')!r}")
     cls, req, opt = _REFS[ref["type"]]
     _keys(ref, req | opt | {"type"}, req | {"type"}, f"{where}: reference")
@@ -105,7 +126,10 @@ def scenario_from_dict(d: Mapping[str, Any]) -> Scenario:
             continue
         depth = 2 if (k == "values" and ref["type"] == "steps") else 1
         fields[k] = _numbers(v, f"{where}: reference.{k}", depth)
-    reference = cls(**fields)
+    try:
+        reference = cls(**fields)
+    except ConfigError as exc:
+        raise ConfigError(f"{where}: reference ({ref['type']}): {exc}") from None
     settings = d.get("settings", {}) or {}
     if not isinstance(settings, Mapping):
         raise ConfigError(f"{where}: 'settings' must be a mapping of env kwargs, got {type(settings).__name__}")
@@ -117,15 +141,20 @@ def scenario_from_dict(d: Mapping[str, Any]) -> Scenario:
     )
     return Scenario(
         name=name, plant=d["plant"], duration=float(dur), initial_state=x0, reference=reference,
-        settings=dict(settings), version=str(d.get("version", "1")), description=str(d.get("description", "")),
+        settings=dict(settings), version=str(version), description=desc,
         random=random,
     )
 
 
 def load_scenario(path: str | Path) -> Scenario:
-    """Read a scenario from a YAML file (``yaml.safe_load``: data only, no code)."""
-    import yaml
+    """Read a scenario from a YAML file (:func:`smc_gym.yamlio.load_yaml_file`: plain data
+    only, no anchors/aliases, bounded size); every error is a ConfigError naming the file."""
+    from smc_gym.yamlio import load_yaml_file
 
-    with open(path, encoding="utf-8") as fh:
-        data = yaml.safe_load(fh)
-    return scenario_from_dict(data)
+    data = load_yaml_file(path)
+    if not isinstance(data, Mapping):
+        raise ConfigError(f"{path}: a scenario file must hold one mapping (name, plant, duration, ...), got {type(data).__name__}")
+    try:
+        return scenario_from_dict(data)
+    except ConfigError as exc:
+        raise ConfigError(f"{path}: {exc}") from None
