@@ -37,6 +37,7 @@ import numpy as np
 
 from agents.sb3_net import ACTIVATIONS, rebuild_policy  # noqa: F401 - ACTIVATIONS: the one table, re-exported
 from smc_gym.errors import ConfigError, check_keys
+from smc_gym.wrappers.residual import HeldResidual
 
 TRAINED_DIR = Path(__file__).resolve().parent / "trained"
 KINDS = ("residual", "rl")
@@ -125,12 +126,14 @@ class ResidualPolicy:
     """Base SMC + shipped residual agent; see the module docstring."""
 
     def __init__(self, env: Any, folder: str | Path, agent: Any = None) -> None:
-        import agents
+        # agents.registry directly, not the `agents` facade (which imports this module); the
+        # registry does not import this module (the facade registers shipped_policies with it)
+        from agents.registry import make_policy
 
         self.actor = load_actor(str(folder))
         r = self.actor.meta["residual"]
         self.base_name = r["base"]
-        self.base = agents.make_policy(self.base_name, env) if agent is None else agents.make_policy(self.base_name, env, agent=agent)
+        self.base = make_policy(self.base_name, env) if agent is None else make_policy(self.base_name, env, agent=agent)
         box = _action_box(env, agent)
         self._low, self._high = np.asarray(box.low, np.float64), np.asarray(box.high, np.float64)
         scale = np.asarray(r["scale"], dtype=np.float64)
@@ -146,44 +149,33 @@ class ResidualPolicy:
         self.base_action_in_obs = bool(r.get("base_action_in_obs", True))
         self.num_envs = getattr(env, "num_envs", None)
         self.agent = agent
+        # the one residual composition and agent-period hold (ResidualSMC's, policy side)
+        self._hold = HeldResidual(self.scale, self._low, self._high, self.period, self.num_envs)
         self.reset()
 
     def reset(self, indices: Any = None) -> None:
         if indices is None or self.num_envs is None:
             self.base.reset()
-            self._k = 0 if self.num_envs is None else np.zeros(self.num_envs, dtype=np.int64)
-            self._delta = None
         else:
             self.base.reset(indices)
-            self._k[indices] = 0
+        self._hold.reset(indices)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
         obs = np.asarray(obs, dtype=np.float64)
         u_base = np.asarray(self.base.act(obs), dtype=np.float64)
         if self._followers and self.num_envs is None:
             n = self._followers
-            o_f, u_f = obs.reshape(n, -1), (u_base / self._high).reshape(n, -1)
-            if self._k % self.period == 0 or self._delta is None:
+
+            def followers(_mask: Any) -> np.ndarray:
+                o_f, u_f = obs.reshape(n, -1), (u_base / self._high).reshape(n, -1)
                 a_obs = np.concatenate([o_f, u_f], axis=-1) if self.base_action_in_obs else o_f
                 # one actor call per follower: bitwise the per-agent policy (a batched float32
                 # matmul rounds differently)
-                self._delta = self.scale * np.concatenate([self.actor(a_obs[i]) for i in range(n)])
-            self._k += 1
-            return np.minimum(np.maximum(u_base + self._delta, self._low), self._high)
+                return np.concatenate([self.actor(a_obs[i]) for i in range(n)])
+
+            return self._hold.control(u_base, followers)
         agent_obs = np.concatenate([obs, u_base / self._high], axis=-1) if self.base_action_in_obs else obs
-        if self.num_envs is None:
-            if self._k % self.period == 0 or self._delta is None:
-                self._delta = self.scale * self.actor(agent_obs)
-            self._k += 1
-        else:
-            new = (self._k % self.period == 0)
-            if self._delta is None:
-                self._delta = np.zeros_like(u_base)
-                new[:] = True
-            if new.any():
-                self._delta[new] = self.scale * self.actor(agent_obs[new])
-            self._k += 1
-        return np.minimum(np.maximum(u_base + self._delta, self._low), self._high)
+        return self._hold.control(u_base, lambda new: self.actor(agent_obs if new is None else agent_obs[new]))
 
     def __call__(self, obs):
         return self.act(obs)

@@ -2,7 +2,12 @@
 
 Each plant package ``agents.<plant>`` holds a table ``POLICIES = {name: factory}`` (a
 callable ``factory(env, **kwargs)``), imported lazily on first use, so adding a plant edits
-no shared file. Extra entries can be added at run time with :func:`register_policy`.
+no shared file. Further tables per plant come from the sources given to
+:func:`register_source` (the ``agents`` package registers
+``agents.learned.shipped_policies``, the shipped "residual" and "rl" models, when it is
+imported, which Python does before any of its modules: this module never imports
+agents.learned, which builds its residual's base with :func:`make_policy`, so the two import
+no circle). Extra entries can be added at run time with :func:`register_policy`.
 """
 
 from __future__ import annotations
@@ -15,11 +20,20 @@ from smc_gym.errors import UnknownPolicyError
 
 PLANTS = ("cartpole", "qtr", "hover", "usv")
 _EXTRA: dict[str, Callable[..., Any]] = {}
+_SOURCES: list[Callable[[str], dict[str, Callable[..., Any]]]] = []
+
+
+def register_source(source: Callable[[str], dict[str, Callable[..., Any]]]) -> None:
+    """Add ``source(plant) -> {controller: factory}`` to every plant's table, after the plant's
+    scripted controllers and the sources added before it (once per source)."""
+    if source not in _SOURCES:
+        _SOURCES.append(source)
 
 
 def _table(plant: str) -> dict[str, Callable[..., Any]]:
-    """Scripted controllers of ``agents.<plant>.POLICIES`` plus the learned policies shipped
-    for that plant (``agents.learned.shipped_policies(plant)``: "residual", "rl")."""
+    """Scripted controllers of ``agents.<plant>.POLICIES`` plus the registered sources' tables
+    for that plant (the learned policies shipped for it, ``agents.learned.shipped_policies``:
+    "residual", "rl")."""
     table: dict[str, Callable[..., Any]] = {}
     try:
         mod = importlib.import_module(f"agents.{plant}")
@@ -27,12 +41,8 @@ def _table(plant: str) -> dict[str, Callable[..., Any]]:
     except ModuleNotFoundError as exc:
         if not (exc.name and exc.name.startswith(f"agents.{plant}")):
             raise
-    try:
-        learned = importlib.import_module("agents.learned")
-        table.update(learned.shipped_policies(plant))
-    except ModuleNotFoundError as exc:
-        if not (exc.name and exc.name.startswith("agents.learned")):
-            raise
+    for source in _SOURCES:
+        table.update(source(plant))
     return table
 
 

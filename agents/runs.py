@@ -25,6 +25,7 @@ from agents.checkpoint import (
     sidecar_path,
 )
 from agents.sb3_net import infer_algo, infer_net_arch, rebuild_policy
+from smc_gym.wrappers.residual import HeldResidual
 
 RUN_MODEL_FILES = ("best_model.zip", "model.zip")  # in a run folder, in this order of preference
 
@@ -65,7 +66,8 @@ class CheckpointPolicy:
     (``clip((o - mean) / sqrt(var + epsilon), -clip_obs, clip_obs)``). Residual:
     ``u = clip(u_base + scale * clip(a, -1, 1))`` with the base controller called every
     control step and the agent every ``agent_period`` steps on ``[obs, u_base / action_high]``
-    - exactly what :class:`smc_gym.wrappers.residual.ResidualSMC` does. Pure RL with
+    - exactly what :class:`smc_gym.wrappers.residual.ResidualSMC` does (the same
+    :class:`smc_gym.wrappers.residual.HeldResidual` composition and hold). Pure RL with
     ``rescale_action``: ``u = low + (clip(a, -1, 1) + 1) (high - low) / 2``.
     """
 
@@ -76,10 +78,11 @@ class CheckpointPolicy:
         m = self.high.shape[0]
         self.base = None
         if spec.residual:
-            import agents
+            # agents.registry directly, not the `agents` facade (which imports this module)
+            from agents.registry import make_policy
 
             try:
-                self.base = agents.make_policy(spec.base, env, **dict(spec.base_kwargs))
+                self.base = make_policy(spec.base, env, **dict(spec.base_kwargs))
             except (TypeError, KeyError) as exc:  # unknown policy name or gains
                 raise ValueError(f"base {spec.base!r} with base_kwargs {spec.base_kwargs}: {exc}") from exc
             scale = np.atleast_1d(np.asarray(spec.scale if spec.scale is not None else 1.0, dtype=np.float64))
@@ -87,6 +90,8 @@ class CheckpointPolicy:
                 raise ValueError(f"scale has {scale.size} entries; the env's action has {m}")
             # as ResidualSMC: one entry for all, one per entry, or a per-vessel scale tiled
             self.scale = np.broadcast_to(np.tile(scale, m // scale.size) if scale.size not in (1, m) else scale, (m,))
+            # the one residual composition and agent-period hold (ResidualSMC's, policy side)
+            self._hold = HeldResidual(self.scale, self.low, self.high, spec.agent_period)
         self.mean = None if spec.obs_mean is None else np.asarray(spec.obs_mean, dtype=np.float64)
         self.var = None if spec.obs_var is None else np.asarray(spec.obs_var, dtype=np.float64)
         n = agent_spaces(spec, env)[0].shape[0]
@@ -101,6 +106,7 @@ class CheckpointPolicy:
         self._held: np.ndarray | None = None
         if self.base is not None:
             self.base.reset()
+            self._hold.reset()
 
     def _agent(self, obs: np.ndarray) -> np.ndarray:
         o = np.asarray(obs, dtype=np.float64)
@@ -121,11 +127,12 @@ class CheckpointPolicy:
             self._k += 1
             return self._held.copy()
         u_base = np.asarray(self.base.act(obs), dtype=np.float64)
-        if self._k % self.spec.agent_period == 0:
+
+        def agent(_mask: Any) -> np.ndarray:  # called on agent steps only
             ao = np.concatenate([obs, u_base / self.high]) if self.spec.base_action_in_obs else np.asarray(obs)
-            self._held = self.scale * np.clip(self._agent(ao), -1.0, 1.0)
-        self._k += 1
-        return np.minimum(np.maximum(u_base + self._held, self.low), self.high)
+            return self._agent(ao)
+
+        return self._hold.control(u_base, agent)
 
     def __call__(self, obs):
         return self.act(obs)

@@ -1,8 +1,11 @@
 """Versioned, lazy registration of every env id (nothing is imported until an id is made).
 
 ``max_episode_steps=None``: each env truncates at its scenario's duration, which differs
-between scenarios. Residual ids name an ``agents`` path lazily through
-:mod:`smc_gym.wrappers.residual`, so importing smc_gym imports no controller.
+between scenarios. The residual ids' entry point is the string :data:`RESIDUAL_ENTRY_POINT`
+(``agents.residual_envs:make_residual_env``), which Gymnasium imports only when such an id is
+made: that function builds the base policy from its registry name and wraps the plain env in
+:class:`smc_gym.wrappers.ResidualSMC`. smc_gym itself never imports agents; the default base
+policy below is a name (data), resolved by agents.
 """
 
 from __future__ import annotations
@@ -16,6 +19,9 @@ ENVS: dict[str, tuple[str, str | None]] = {
     "smc_gym/QuanserHover3DOF-v0": ("smc_gym.envs.hover:QuanserHoverEnv", "smc_gym.envs.vector:make_hover_vec"),
     "smc_gym/USVFormation-v0": ("smc_gym.envs.usv_single:USVFormationGymEnv", "smc_gym.envs.usv_vector:USVFormationVectorEnv"),
 }
+
+# the residual ids' entry point: in agents, which builds the base controller
+RESIDUAL_ENTRY_POINT = "agents.residual_envs:make_residual_env"
 
 # residual id -> (base env id, default base policy, scale per action entry, agent_period)
 RESIDUAL_ENVS: dict[str, tuple[str, str, tuple[float, ...], int]] = {
@@ -39,7 +45,7 @@ def register_all() -> None:
             continue
         gym.register(
             id=env_id,
-            entry_point="smc_gym.wrappers.residual:make_residual_env",
+            entry_point=RESIDUAL_ENTRY_POINT,
             max_episode_steps=None,
             kwargs={"env_id": base_id, "base": base, "scale": scale, "agent_period": period},
         )

@@ -36,27 +36,9 @@ PACKAGES = ("smc_gym", "agents", "eval", "train")  # lowest layer first
 FORBIDDEN = {"smc_gym": {"agents", "eval", "train"}, "agents": {"eval", "train"}, "eval": {"train"}}
 
 # import edges (importer, imported) allowed to close a circle; to be removed by the redesign
-KNOWN_CYCLE_EDGES = {
-    # to be removed by the redesign: agents.runs imports the package facade `agents` inside a
-    # function, and agents/__init__.py imports agents.runs (load_run)
-    ("agents.runs", "agents"),
-    # to be removed by the redesign: agents.learned's ResidualPolicy builds its base with the
-    # facade's agents.make_policy (inside __init__), while agents.registry lists
-    # agents.learned.shipped_policies (agents -> agents.registry -> agents.learned -> agents)
-    ("agents.learned", "agents"),
-    # to be removed by the redesign: train.multiagent subclasses train.runner's Evaluator (top
-    # level) while train.runner imports train.multiagent inside functions
-    ("train.multiagent", "train.runner"),
-    # to be removed by the redesign: train.validate reads train.runner's tables inside functions
-    # while train.runner imports train.validate (check_run) at the top
-    ("train.validate", "train.runner"),
-}
+KNOWN_CYCLE_EDGES: set[tuple[str, str]] = set()
 # import edges (importer, imported) allowed to point up the layers; to be removed by the redesign
-KNOWN_LAYER_EDGES = {
-    # to be removed by the redesign: the residual wrapper (smc_gym) builds the scripted baseline
-    # from the agents registry
-    ("smc_gym.wrappers.residual", "agents"),
-}
+KNOWN_LAYER_EDGES: set[tuple[str, str]] = set()
 
 
 # ----------------------------------------------------------------------------- the graph

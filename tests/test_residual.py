@@ -109,3 +109,102 @@ def test_bad_residual_action():
         env.step(np.array([np.nan], dtype=np.float32))
     with pytest.raises(ValueError):
         env.step(np.zeros(3, dtype=np.float32))
+
+
+# ----------------------------------------------------------------------------- one composition
+def test_compose_is_the_documented_float_sequence():
+    """compose = minimum(maximum(u_base + scale * clip(float64(a), -1, 1), low), high), bitwise."""
+    from smc_gym.wrappers.residual import apply_residual, compose, residual_delta
+
+    rng = np.random.default_rng(0)
+    low, high = np.array([-50.0, -2.0, -0.3]), np.array([50.0, 2.0, 0.3])
+    scale = np.array([5.0, 2.0, 0.2])
+    for _ in range(50):
+        u_base = rng.normal(0, 30, size=3)
+        a = rng.normal(0, 1.5, size=3).astype(np.float32)
+        ref = np.minimum(np.maximum(u_base + scale * np.clip(a.astype(np.float64), -1.0, 1.0), low), high)
+        assert compose(u_base, a, scale, low, high).tobytes() == ref.tobytes()
+        assert apply_residual(u_base, residual_delta(a, scale), low, high).tobytes() == ref.tobytes()
+    batch = rng.normal(0, 1.5, size=(4, 3))
+    assert residual_delta(batch, scale).tobytes() == (scale * np.clip(batch, -1.0, 1.0)).tobytes()
+
+
+def test_held_residual_holds_over_the_period():
+    """HeldResidual (the policy-side hold) calls the agent on control steps 0, k, 2k, ... only."""
+    from smc_gym.wrappers.residual import HeldResidual, compose
+
+    low, high, scale = np.array([-1.0]), np.array([1.0]), np.array([0.5])
+    hold = HeldResidual(scale, low, high, period=3)
+    calls, out = [], []
+    for i in range(7):
+        u = hold.control(np.array([0.1 * i]), lambda mask, i=i: calls.append(i) or np.array([i / 10.0]))
+        out.append(u)
+    assert calls == [0, 3, 6]
+    held = [0, 0, 0, 3, 3, 3, 6]
+    for i, u in enumerate(out):
+        assert u.tobytes() == compose(np.array([0.1 * i]), np.array([held[i] / 10.0]), scale, low, high).tobytes()
+    hold.reset()
+    hold.control(np.zeros(1), lambda mask: calls.append("r") or np.zeros(1))
+    assert calls[-1] == "r"
+    # batched: one counter per env, reset(indices) restarts some
+    hb = HeldResidual(scale, low, high, period=2, num_envs=3)
+    masks = []
+    for _ in range(3):
+        hb.control(np.zeros((3, 1)), lambda mask: masks.append(mask.copy()) or np.ones((int(mask.sum()), 1)))
+        if len(masks) == 1:
+            hb.reset(np.array([1]))
+    assert [m.tolist() for m in masks] == [[True] * 3, [False, True, False], [True, False, True]]
+
+
+# ----------------------------------------------------------------------------- entry point, layers
+def test_residual_ids_entry_point_is_in_agents():
+    import subprocess
+    import sys
+
+    code = ("import smc_gym, sys, gymnasium as gym\n"
+            "gym.make('smc_gym/CartPole-v0')\n"
+            "assert 'agents' not in sys.modules, 'import smc_gym imported agents'\n"
+            "import smc_gym.wrappers\n"
+            "assert 'agents' not in sys.modules, 'smc_gym.wrappers imported agents'\n"
+            "env = gym.make('smc_gym/CartPoleResidual-v0')\n"
+            "assert 'agents.residual_envs' in sys.modules\n")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=300)
+    for rid in smc_gym.RESIDUAL_ENVS:
+        assert gym.spec(rid).entry_point == "agents.residual_envs:make_residual_env"
+
+
+def _residual_layer(env):
+    while not hasattr(env, "base_policy"):
+        env = env.env
+    return env
+
+
+def test_residual_ids_accept_every_wrapper_kwarg():
+    from smc_gym.wrappers import ResidualSMC
+
+    env = gym.make("smc_gym/CartPoleResidual-v0", base="cartpole/tsmc", base_kwargs={"gamma": 2.0},
+                   scale=1.5, agent_period=2, base_action_in_obs=False, duration=0.5)
+    res = _residual_layer(env)
+    assert isinstance(res, ResidualSMC)
+    assert type(res.base_policy).__name__ == "TSMC" and res.base_policy.gains.gamma == 2.0
+    assert res.scale.tolist() == [1.5] and res.agent_period == 2 and not res.base_action_in_obs
+    assert env.observation_space.shape == env.unwrapped.observation_space.shape
+    obs, _ = env.reset(seed=0)
+    _, _, _, _, info = env.step(np.zeros(1, dtype=np.float32))
+    assert info["t"] == pytest.approx(2 * env.unwrapped.dt)
+    # the wrapper takes a ready base policy; the agents entry point builds it from the name
+    from agents.residual_envs import make_residual_env
+
+    direct = make_residual_env("smc_gym/CartPole-v0", "cartpole/ftsmc_sta", (5.0,))
+    assert isinstance(direct, ResidualSMC) and type(direct.base_policy).__name__ == "FTSMCSTA"
+
+
+def test_residual_env_card_lists_the_registered_defaults():
+    from smc_gym.wrappers import ResidualSMC
+
+    doc = ResidualSMC.__doc__
+    for word in ("Observation", "Action", "Base", "Scale", "Period", "compose"):
+        assert word in doc
+    for rid, (_base_id, base, _scale, period) in smc_gym.RESIDUAL_ENVS.items():
+        row = next(line for line in doc.splitlines() if f"``{rid.split('/', 1)[1]}``" in line)
+        assert f"``{base}``" in row and row.split()[-1] == str(period), row

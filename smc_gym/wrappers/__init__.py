@@ -1,5 +1,16 @@
-"""Wrappers users need: the residual-RL wrapper around a sliding-mode baseline."""
+"""Wrappers users need: the residual-RL wrapper around a sliding-mode baseline, and the one
+residual composition (:func:`compose`, :func:`residual_delta`, :func:`apply_residual`,
+:class:`HeldResidual`) every residual path uses.
 
-from smc_gym.wrappers.residual import ResidualSMC, make_residual_env
+The registered ``...Residual-v0`` ids are made by ``agents.residual_envs.make_residual_env``
+(smc_gym never imports the controllers)."""
 
-__all__ = ["ResidualSMC", "make_residual_env"]
+from smc_gym.wrappers.residual import (
+    HeldResidual,
+    ResidualSMC,
+    apply_residual,
+    compose,
+    residual_delta,
+)
+
+__all__ = ["HeldResidual", "ResidualSMC", "apply_residual", "compose", "residual_delta"]
