@@ -34,6 +34,13 @@ class LeaderboardArgs:
     damaged, edited, older or holds impossible numbers is recomputed, with a warning)."""
     no_plots: bool = False
     """Skip the PNG figures."""
+    backend: str = "local"
+    """Where episodes run: "local" (a process pool on this machine) or "ray" (Ray tasks: on the
+    cluster of --address, else a local Ray with --workers CPUs; needs the ray extra). The csv is
+    the same either way."""
+    address: str | None = None
+    """Ray cluster to use with --backend ray, e.g. 10.0.0.1:6379 (default: RAY_ADDRESS if set,
+    else a local Ray started for the run)."""
 
 
 def _field_docs(cls) -> dict[str, str]:
@@ -69,6 +76,10 @@ def build_parser() -> argparse.ArgumentParser:
             lb.add_argument(flag, type=int, default=None, help=h)
         elif f.name == "suite":
             lb.add_argument(flag, choices=("paper", "heldout", "all"), default=f.default, help=h)
+        elif f.name == "backend":
+            lb.add_argument(flag, choices=("local", "ray"), default=f.default, help=h)
+        elif f.name == "address":
+            lb.add_argument(flag, default=None, metavar="ADDR", help=h)
         else:
             lb.add_argument(flag, default=f.default, help=h + f" (default: {f.default})")
     return p
@@ -112,7 +123,7 @@ def main(argv: list[str] | None = None) -> int:
 
     cfg = LeaderboardConfig(envs=args.envs or None, episodes=args.episodes, suite=args.suite, policies=args.policy,
                             out=args.out, quick=args.quick, workers=args.workers, resume=args.resume,
-                            plots=not args.no_plots)
+                            plots=not args.no_plots, backend=args.backend, address=args.address)
     signal.signal(signal.SIGTERM, _sigterm)
     try:
         result = run_leaderboard(cfg, progress=True)

@@ -3,7 +3,8 @@
 ``run_leaderboard(LeaderboardConfig(...))`` plans every episode (:class:`EpisodeTask`),
 reuses finished ones from ``<out>/cache/<key>.json`` when ``resume`` is set, runs the rest in
 a ``ProcessPoolExecutor`` (spawn context, one torch thread per worker) or in-process for one
-worker, writes each finished episode to the cache atomically, then aggregates the results
+worker (``backend="ray"``: as Ray tasks, :mod:`eval.ray_backend`; Ray is imported only then),
+writes each finished episode to the cache atomically, then aggregates the results
 SORTED BY KEY (so the numbers do not depend on the number of workers or on completion
 order) and writes the reports (:mod:`eval.report`, :mod:`eval.plots`). The result files are
 replaced atomically only at the very end: an interrupted run leaves the previous ones intact.
@@ -74,6 +75,8 @@ class LeaderboardConfig:
     workers: int | None = None
     resume: bool = False
     plots: bool = True
+    backend: str = "local"  # "local" (a process pool) or "ray" (eval.ray_backend)
+    address: str | None = None  # Ray cluster address (backend "ray"); None: RAY_ADDRESS or a local Ray
 
 
 class LeaderboardError(Exception):
@@ -173,6 +176,15 @@ def validate_config(cfg: LeaderboardConfig) -> tuple[list[EnvProtocol], list]:
         _check_count("--episodes", cfg.episodes, MAX_EPISODES)
     if cfg.workers is not None:
         _check_count("--workers", cfg.workers)
+    if cfg.backend not in ("local", "ray"):
+        raise InvalidArgument(f"--backend must be 'local' or 'ray', got {cfg.backend!r}")
+    if cfg.address and cfg.backend != "ray":
+        raise InvalidArgument("--address needs --backend ray")
+    if cfg.backend == "ray":
+        from eval.ray_backend import ray_installed  # checks without importing Ray
+
+        if not ray_installed():
+            raise InvalidArgument("--backend ray needs Ray: pip install -c constraints.txt '.[ray]'")
     protos = _select_envs(cfg.envs)
     evaluated = {p.env_id: p for p in protos}
     registered: set[str] = set()
@@ -496,9 +508,15 @@ def execute(
     resume: bool,
     on_result: Callable[[dict, bool], None] | None = None,
     warn: Callable[[str], None] | None = _warn,
+    backend: str = "local",
+    address: str | None = None,
 ) -> dict[str, dict]:
     """Run (or reuse) every task; returns results by key. ``on_result(res, cached)`` per episode;
-    ``warn(message)`` per cache entry that exists but cannot be used (it is recomputed)."""
+    ``warn(message)`` per cache entry that exists but cannot be used (it is recomputed).
+
+    ``backend="ray"`` runs the episodes that are not cached as Ray tasks
+    (:func:`eval.ray_backend.run_tasks`, ``address`` as there; a local Ray gets ``workers``
+    CPUs); results are stored by this process as they arrive, exactly as below."""
     results: dict[str, dict] = {}
     todo = []
     for t in tasks:
@@ -513,6 +531,16 @@ def execute(
         else:
             todo.append(t)
     todo.sort(key=lambda t: (-_cost(t), t.sort_key))  # longest first: better load balance
+    if backend == "ray":
+        from eval import ray_backend
+
+        def done(res: dict) -> None:
+            results[res["key"]] = res
+            if on_result:
+                on_result(res, False)
+
+        ray_backend.run_tasks(todo, out, store, done, workers=workers, address=address, init=worker_init)
+        return results
     if workers <= 1 or len(todo) <= 1:
         worker_init()
         for t in todo:
@@ -711,7 +739,7 @@ def run_leaderboard(cfg: LeaderboardConfig, progress: bool = True) -> Leaderboar
                 t = res["task"]
                 bar.update(tid, advance=1, description=f"{t['entry']} {t['scenario']} {t['seed']}")
 
-        results = execute(tasks, out, workers, cfg.resume, on_result, warn)
+        results = execute(tasks, out, workers, cfg.resume, on_result, warn, backend=cfg.backend, address=cfg.address)
     finally:
         if bar is not None:
             bar.stop()
