@@ -96,6 +96,10 @@ class EnvProtocol:
         return self.paper_episodes if suite == "paper" else self.heldout_episodes
 
 
+# the error signal the QTR and the hover protocols share: three Euler angles, scored in deg at
+# t_0..t_(K-1) (their specs 7), the steady state over the second half of the episode
+_ANGLES_DEG = dict(error_scale=DEG, error_unit="deg", sample="pre", ss_from=0.5)
+
 PROTOCOLS: dict[str, EnvProtocol] = {
     p.env_id: p
     for p in (
@@ -135,10 +139,7 @@ PROTOCOLS: dict[str, EnvProtocol] = {
             paper_episodes=2,
             heldout_episodes=2,
             quick_duration=1.0,
-            error_scale=DEG,
-            error_unit="deg",
-            sample="pre",
-            ss_from=0.5,
+            **_ANGLES_DEG,
             settle_tol=0.5,
             control_unit="N m",
             ci_mode="sum",
@@ -159,10 +160,7 @@ PROTOCOLS: dict[str, EnvProtocol] = {
             paper_episodes=1,
             heldout_episodes=2,
             quick_duration=1.0,
-            error_scale=DEG,
-            error_unit="deg",
-            sample="pre",
-            ss_from=0.5,
+            **_ANGLES_DEG,
             settle_tol=1.0,
             control_key="voltage",
             control_unit="V",

@@ -21,25 +21,35 @@ import smc_gym  # noqa: F401
 XD = np.array([3.0, 5.0, 2.0])  # deg
 
 
-def episode(scenario: str, scheme: str, seed: int) -> dict:
-    env = gym.make("smc_gym/QTRAttitude-v0", scenario=scenario)
-    pol = agents.make_policy(scheme, env)
+def log_episode(scenario: str, scheme: str, seed: int = 0, env_kw=None, pol_kw=None) -> dict:
+    """One episode logged as spec 7 says: per step k, the true state x(t_k), u_k as applied,
+    sigma_hat after the ESO update of step k, s_k and sigma_true at (t_k, x(t_k), u_k).
+    Arrays ``X, U, SH, ST, S`` (one row per step), ``t`` (t_k), ``dt`` and ``terminated``
+    (tests/test_qtr_claims.py scores the same log)."""
+    env = gym.make("smc_gym/QTRAttitude-v0", scenario=scenario, **(env_kw or {}))
+    pol = agents.make_policy(scheme, env, **(pol_kw or {}))
     e = env.unwrapped
     obs, info = env.reset(seed=seed)
     pol.reset()
     X, U, SH, ST, S = [], [], [], [], []
-    done = False
+    done = term = False
     while not done:
         x, tk = info["state"], info["t"]
         obs, _, term, trunc, info = env.step(pol.act(obs))
+        u = info["control"]
         X.append(x)
-        U.append(info["control"])
+        U.append(u)
         SH.append(pol.sigma_hat)
         S.append(pol.sliding_variable)
-        ST.append(e.composite_disturbance(tk, x, info["control"])[:3])
+        ST.append(e.composite_disturbance(tk, x, u)[:3])
         done = term or trunc
-    X, U, SH, ST, S = map(np.asarray, (X, U, SH, ST, S))
-    t = np.arange(len(X)) * e.dt
+    log = dict(zip(("X", "U", "SH", "ST", "S"), map(np.asarray, (X, U, SH, ST, S))))
+    return log | {"t": np.arange(len(X)) * e.dt, "dt": e.dt, "terminated": bool(term)}
+
+
+def episode(scenario: str, scheme: str, seed: int) -> dict:
+    g = log_episode(scenario, scheme, seed)
+    X, U, SH, ST, S, t = (g[k] for k in ("X", "U", "SH", "ST", "S", "t"))
     ang = np.degrees(X[:, [0, 2, 4]])
     err = ang - XD
     hit = ang >= 0.9 * XD
@@ -48,7 +58,7 @@ def episode(scenario: str, scheme: str, seed: int) -> dict:
     return {
         "overshoot %": np.maximum(0, ang.max(0) / XD - 1) * 100,
         "max|e| [10,20] s (deg)": np.abs(err[t >= 10]).max(0),
-        "ISE (deg^2 s)": (err**2).sum(0) * e.dt,
+        "ISE (deg^2 s)": (err**2).sum(0) * g["dt"],
         "t90 (s)": [t[np.argmax(hit[:, c])] if hit[:, c].any() else np.inf for c in range(3)],
         "ESO error ratio": np.sqrt(((SH - ST)[w] ** 2).mean(0) / (ST[w] ** 2).mean(0)),
         "TV(u) (N m)": np.abs(np.diff(U, axis=0)).sum(0),

@@ -11,28 +11,28 @@ set -euo pipefail
 RUNS=${RUNS:-runs/shipped}
 mkdir -p "$RUNS"
 
+# train ENV_ID TIMESTEPS SEED RUN_NAME FREQ: one PPO run into $RUNS/RUN_NAME, evaluated and
+# checkpointed every FREQ steps
+train() {
+  python -m train --env "$1" --algo ppo --timesteps "$2" --seed "$3" \
+    --out "$RUNS/$4" --eval-freq "$5" --checkpoint-freq "$5" --no-progress
+}
+
 # 1. The four residuals (warm start = behaviour cloning of a scripted correction, then PPO at
 #    lr 3e-5; train/warmstart.py and the comments of the ppo.yml entries). Runs of 2026-12-15
 #    (cart-pole, QTR: /work/runs_v3) and 2026-12-16 (hover, USV: /work/runs_v4).
-python -m train --env smc_gym/CartPoleResidual-v0 --algo ppo --timesteps 400000 --seed 2 \
-  --out "$RUNS/cartpole_residual" --eval-freq 50000 --checkpoint-freq 50000 --no-progress
-python -m train --env smc_gym/QTRAttitudeResidual-v0 --algo ppo --timesteps 400000 --seed 0 \
-  --out "$RUNS/qtr_residual" --eval-freq 80000 --checkpoint-freq 80000 --no-progress
-python -m train --env smc_gym/QuanserHover3DOFResidual-v0 --algo ppo --timesteps 400000 --seed 0 \
-  --out "$RUNS/hover_residual" --eval-freq 100000 --checkpoint-freq 100000 --no-progress
+train smc_gym/CartPoleResidual-v0 400000 2 cartpole_residual 50000
+train smc_gym/QTRAttitudeResidual-v0 400000 0 qtr_residual 80000
+train smc_gym/QuanserHover3DOFResidual-v0 400000 0 hover_residual 100000
 # (run as --set warm_start.dagger_rounds=4 --set max_wall_time_s=900 on the entry of the time;
 # both are the entry's values now)
-python -m train --env usv_formation_v0 --algo ppo --timesteps 600000 --seed 0 \
-  --out "$RUNS/usv_residual" --eval-freq 100000 --checkpoint-freq 100000 --no-progress
+train usv_formation_v0 600000 0 usv_residual 100000
 
 # 2. Pure RL, same CLI (2026-12-12/13: /work/runs_ship, /work/runs_v2); the QTR and hover runs
 #    end at max_wall_time_s = 1320 s of training.
-python -m train --env smc_gym/CartPole-v0 --algo ppo --timesteps 500000 --seed 2 \
-  --out "$RUNS/cartpole_rl" --eval-freq 50000 --checkpoint-freq 50000 --no-progress
-python -m train --env smc_gym/QTRAttitude-v0 --algo ppo --timesteps 5000000 --seed 0 \
-  --out "$RUNS/qtr_rl" --eval-freq 300000 --checkpoint-freq 300000 --no-progress
-python -m train --env smc_gym/QuanserHover3DOF-v0 --algo ppo --timesteps 5000000 --seed 0 \
-  --out "$RUNS/hover_rl" --eval-freq 300000 --checkpoint-freq 300000 --no-progress
+train smc_gym/CartPole-v0 500000 2 cartpole_rl 50000
+train smc_gym/QTRAttitude-v0 5000000 0 qtr_rl 300000
+train smc_gym/QuanserHover3DOF-v0 5000000 0 hover_rl 300000
 
 # 3. Before shipping, each residual's best_model.zip was scored on the acceptance grid
 #    (the held-out seed 200000; the same grid the tests judge, so it is not an untouched test

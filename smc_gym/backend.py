@@ -32,43 +32,26 @@ def _clip_scalar(x: float, lo: float, hi: float) -> float:
     return lo if x < lo else (hi if x > hi else x)
 
 
-SCALAR = SimpleNamespace(
-    name="scalar",
-    scalar=True,
-    sin=math.sin,
-    cos=math.cos,
-    tan=math.tan,
-    sqrt=math.sqrt,
-    exp=math.exp,
-    log=math.log,
-    log1p=math.log1p,
-    tanh=math.tanh,
-    atan2=math.atan2,
-    abs=abs,
-    sign=_sign_scalar,
-    clip=_clip_scalar,
-    minimum=min,
-    maximum=max,
-)
+# name -> (its SCALAR function, its ARRAY function)
+_FUNCTIONS = {
+    "sin": (math.sin, np.sin),
+    "cos": (math.cos, np.cos),
+    "tan": (math.tan, np.tan),
+    "sqrt": (math.sqrt, np.sqrt),
+    "exp": (math.exp, np.exp),
+    "log": (math.log, np.log),
+    "log1p": (math.log1p, np.log1p),
+    "tanh": (math.tanh, np.tanh),
+    "atan2": (math.atan2, np.arctan2),
+    "abs": (abs, np.abs),
+    "sign": (_sign_scalar, np.sign),
+    "clip": (_clip_scalar, np.clip),
+    "minimum": (min, np.minimum),
+    "maximum": (max, np.maximum),
+}
 
-ARRAY = SimpleNamespace(
-    name="array",
-    scalar=False,
-    sin=np.sin,
-    cos=np.cos,
-    tan=np.tan,
-    sqrt=np.sqrt,
-    exp=np.exp,
-    log=np.log,
-    log1p=np.log1p,
-    tanh=np.tanh,
-    atan2=np.arctan2,
-    abs=np.abs,
-    sign=np.sign,
-    clip=np.clip,
-    minimum=np.minimum,
-    maximum=np.maximum,
-)
+SCALAR = SimpleNamespace(name="scalar", scalar=True, **{k: f for k, (f, _) in _FUNCTIONS.items()})
+ARRAY = SimpleNamespace(name="array", scalar=False, **{k: f for k, (_, f) in _FUNCTIONS.items()})
 
 
 def sig(x, a: float, xp=SCALAR):

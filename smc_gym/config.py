@@ -30,16 +30,30 @@ def is_real(value: Any) -> bool:
     return isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
 
 
+def as_float(value: Any) -> float:
+    """``float(value)`` of a real number; ``math.inf`` for an int beyond the float range."""
+    try:
+        return float(value)
+    except OverflowError:
+        return math.inf
+
+
+def as_integral(value: Any) -> int | None:
+    """``int(value)`` of a Python/numpy integer or of a finite integral float; None for any
+    other real number."""
+    if isinstance(value, numbers.Integral):
+        return int(value)
+    f = float(value)
+    return int(f) if math.isfinite(f) and f.is_integer() else None
+
+
 def real_in(name: str, value: Any, where: str, low: float, high: float, *, low_open: bool = True,
             unit: str = "") -> float:
     """``float(value)`` if ``value`` is a finite real number in (low, high] (or [low, high])."""
     rng = f"{'(' if low_open else '['}{low!r}, {high!r}]{' ' + unit if unit else ''}"
     if not is_real(value):
         raise ConfigError(f"{where}: {name} must be a number in {rng}, got {value!r}")
-    try:
-        v = float(value)
-    except OverflowError:
-        v = math.inf
+    v = as_float(value)
     if not math.isfinite(v) or v > high or v < low or (low_open and v == low):
         raise ConfigError(f"{where}: {name}={value!r} is out of range; allowed: a finite number in {rng}")
     return v
@@ -50,13 +64,9 @@ def integer_in(name: str, value: Any, where: str, low: int, high: int) -> int:
     rng = f"[{low}, {high}]"
     if not is_real(value):
         raise ConfigError(f"{where}: {name} must be an integer in {rng}, got {value!r}")
-    if isinstance(value, numbers.Integral):
-        v = int(value)
-    else:
-        f = float(value)
-        if not (math.isfinite(f) and f.is_integer()):
-            raise ConfigError(f"{where}: {name} must be an integer in {rng}, got the non-integral {value!r}")
-        v = int(f)
+    v = as_integral(value)
+    if v is None:
+        raise ConfigError(f"{where}: {name} must be an integer in {rng}, got the non-integral {value!r}")
     if not low <= v <= high:
         raise ConfigError(f"{where}: {name}={value!r} is out of range; allowed: an integer in {rng}")
     return v
@@ -135,13 +145,9 @@ class Param:
             if not is_real(value):
                 raise ConfigError(f"{where}: {name} must be a number, got {value!r}; expected {self.describe()}")
             if k == "int":
-                if isinstance(value, numbers.Integral):
-                    v = int(value)
-                else:
-                    f = float(value)
-                    if not (math.isfinite(f) and f.is_integer()):
-                        raise ConfigError(f"{where}: {name} must be an integer, got {value!r}; expected {self.describe()}")
-                    v = int(f)
+                v = as_integral(value)
+                if v is None:
+                    raise ConfigError(f"{where}: {name} must be an integer, got {value!r}; expected {self.describe()}")
             else:
                 v = _to_float(name, value, where)
             self._check_range(name, v, where)

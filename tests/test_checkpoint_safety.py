@@ -16,11 +16,11 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 import torch  # noqa: E402
+from helpers import cartpole_paper_ranking, residual_lockstep  # noqa: E402
 from stable_baselines3 import PPO, SAC, TD3  # noqa: E402
 
 import smc_gym  # noqa: E402,F401
 from eval import checkpoints as C  # noqa: E402
-from eval.leaderboard import LeaderboardConfig, run_leaderboard  # noqa: E402
 
 
 class _Payload:
@@ -97,11 +97,7 @@ def test_malicious_data_ignored_and_scored(tmp_path, ppo_residual):
     data["policy_class"] = {":type:": "<class 'abc.ABCMeta'>", ":serialized:": evil}
     data["observation_space"] = {":type:": "x", ":serialized:": evil}
     p = _rezip(good, tmp_path / "evil_data.zip", {"data": json.dumps(data).encode()})
-    res = run_leaderboard(LeaderboardConfig(
-        envs=["cartpole"], suite="paper", quick=True, workers=1, plots=False, out=str(tmp_path / "lb"),
-        policies=[f"mine={p}:smc_gym/CartPoleResidual-v0"],
-    ), progress=False)
-    rank = {r["entry"]: r for r in res.envs["smc_gym/CartPole-v0"]["suites"]["paper"]["ranking"]}
+    rank = cartpole_paper_ranking(tmp_path / "lb", f"mine={p}:smc_gym/CartPoleResidual-v0")
     assert rank["mine"]["rank"] is not None and rank["mine"]["n_errors"] == 0, rank["mine"]
     assert np.isfinite(rank["mine"]["score"])
     assert not marker.exists()
@@ -120,18 +116,7 @@ def test_residual_checkpoint_matches_sb3_on_the_wrapper(ppo_residual):
     base = gym.make("smc_gym/CartPole-v0", duration=0.5)
     spec = C.resolve_spec("smc_gym/CartPoleResidual-v0", {}, "test")
     pol = C.build_policy(C.read_checkpoint(buf), spec, base)
-    obs_w, _ = wrapped.reset(seed=3)
-    obs_b, _ = base.reset(seed=3)
-    pol.reset()
-    diffs, residuals = [], []
-    for _ in range(50):
-        a, _ = model.predict(obs_w, deterministic=True)
-        obs_w, _, term, trunc, info_w = wrapped.step(a)
-        obs_b, _, _, _, info_b = base.step(pol.act(obs_b))
-        diffs.append(abs(float(info_w["control"][0] - info_b["control"][0])))
-        residuals.append(abs(float(info_w["control"][0] - info_w["base_action"][0])))
-        if term or trunc:
-            break
+    diffs, residuals = residual_lockstep(model, wrapped, base, pol, seed=3)
     assert len(diffs) == 50 and max(diffs) < 1e-9
     assert max(residuals) > 0.1  # the residual really acts, so the match is not trivial
 

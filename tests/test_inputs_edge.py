@@ -8,6 +8,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 import yaml
+from helpers import CART_SCENARIO
 
 import smc_gym
 from smc_gym.errors import ConfigError
@@ -20,13 +21,7 @@ QTR = {
     "initial_state": {"fixed": [0, 0, 0, 0, 0, 0]},
     "reference": {"type": "constant", "values": [0.05, 0.09, 0.03]},
 }
-CART = {
-    "name": "mine",
-    "plant": "cartpole",
-    "duration": 0.5,
-    "initial_state": {"fixed": [0.1, 0, 0, 0]},
-    "reference": {"type": "sine", "amplitude": [0.5], "omega": [2.0]},
-}
+CART = CART_SCENARIO
 ALL_IDS = list(smc_gym.ENVS) + list(smc_gym.RESIDUAL_ENVS)
 
 BOMB = """\

@@ -9,11 +9,10 @@ from __future__ import annotations
 
 import math
 
-import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import load_script
 
-import agents
 import smc_gym  # noqa: F401
 from agents.qtr import ESOGains, FNTSMESOGains, LFNTSMESOGains, fntsm_terms, lfntsm_terms
 
@@ -22,25 +21,8 @@ XD_DEG = np.array([3.0, 5.0, 2.0])
 
 
 def simulate(scenario: str, scheme: str, seed: int = 0, env_kw=None, pol_kw=None) -> dict:
-    env = gym.make("smc_gym/QTRAttitude-v0", scenario=scenario, **(env_kw or {}))
-    pol = agents.make_policy(scheme, env, **(pol_kw or {}))
-    e = env.unwrapped
-    obs, info = env.reset(seed=seed)
-    pol.reset()
-    X, U, SH, ST, S = [], [], [], [], []
-    done = False
-    while not done:
-        x, tk = info["state"], info["t"]
-        obs, _, term, trunc, info = env.step(pol.act(obs))
-        u = info["control"]
-        X.append(x)
-        U.append(u)
-        SH.append(pol.sigma_hat)
-        S.append(pol.sliding_variable)
-        ST.append(e.composite_disturbance(tk, x, u)[:3])
-        done = term or trunc
-    X, U, SH, ST, S = map(np.asarray, (X, U, SH, ST, S))
-    t = np.arange(len(X)) * e.dt
+    g = load_script("qtr_report").log_episode(scenario, scheme, seed, env_kw, pol_kw)  # the spec 7 log
+    X, U, SH, ST, S, t, term = (g[k] for k in ("X", "U", "SH", "ST", "S", "t", "terminated"))
     ang = np.degrees(X[:, [0, 2, 4]])
     err = ang - XD_DEG
     late, w2, w05 = t >= 10.0, t >= 2.0, t >= 0.5
@@ -52,7 +34,7 @@ def simulate(scenario: str, scheme: str, seed: int = 0, env_kw=None, pol_kw=None
         "overshoot": np.maximum(0.0, ang.max(0) / XD_DEG - 1.0) * 100.0,
         "t90": np.array([t[np.argmax(hit[:, c])] if hit[:, c].any() else np.inf for c in range(3)]),
         "err_late": np.abs(err[late]).max(0),
-        "ise": (err**2).sum(0) * e.dt,
+        "ise": (err**2).sum(0) * g["dt"],
         "eso_ratio": np.sqrt(((SH - ST)[w2] ** 2).mean(0)) / np.sqrt((ST[w2] ** 2).mean(0)),
         "sigma_peak_ratio": np.abs(SH[w05]).max(0) / np.abs(ST[w05]).max(0),
         "tv": np.abs(np.diff(U, axis=0)).sum(0),

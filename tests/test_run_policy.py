@@ -16,6 +16,7 @@ import pytest
 
 pytest.importorskip("stable_baselines3")
 import torch  # noqa: E402
+from helpers import cartpole_paper_ranking, residual_lockstep  # noqa: E402
 from stable_baselines3 import PPO  # noqa: E402
 from stable_baselines3.common.vec_env import DummyVecEnv, VecNormalize  # noqa: E402
 
@@ -84,18 +85,7 @@ def test_load_run_residual_matches_sb3_on_the_training_wrapper(residual_run):
     plain = gym.make("smc_gym/CartPole-v0", duration=0.5)
     pol = agents.load_run(run, plain)
     wrapped = ObsSelect(gym.make("smc_gym/CartPoleResidual-v0", duration=0.5), RES_IDX)
-    o_w, _ = wrapped.reset(seed=1000)
-    o_b, _ = plain.reset(seed=1000)
-    pol.reset()
-    diffs, residuals = [], []
-    for _ in range(50):
-        a, _ = model.predict(o_w, deterministic=True)
-        o_w, _, term, trunc, info_w = wrapped.step(a)
-        o_b, _, _, _, info_b = plain.step(pol.act(o_b))
-        diffs.append(abs(float(info_w["control"][0] - info_b["control"][0])))
-        residuals.append(abs(float(info_w["control"][0] - info_w["base_action"][0])))
-        if term or trunc:
-            break
+    diffs, residuals = residual_lockstep(model, wrapped, plain, pol, seed=1000)
     assert len(diffs) == 50 and max(diffs) < 1e-9
     assert max(residuals) > 0.1  # the residual acts, so the match is not trivial
     # the zip named directly gives the same policy; reset() / act() like agents.make_policy's
@@ -184,14 +174,8 @@ def test_load_run_refuses_the_wrong_env(residual_run):
 
 def test_leaderboard_scores_a_run_folder(residual_run, tmp_path):
     """``--policy mine=RUN_DIR`` end to end (no :ENV_ID)."""
-    from eval.leaderboard import LeaderboardConfig, run_leaderboard
-
     run, _ = residual_run
-    res = run_leaderboard(LeaderboardConfig(
-        envs=["cartpole"], suite="paper", quick=True, workers=1, plots=False, out=str(tmp_path / "lb"),
-        policies=[f"mine={run}"],
-    ), progress=False)
-    rank = {r["entry"]: r for r in res.envs["smc_gym/CartPole-v0"]["suites"]["paper"]["ranking"]}
+    rank = cartpole_paper_ranking(tmp_path / "lb", f"mine={run}")
     assert rank["mine"]["rank"] is not None and rank["mine"]["n_errors"] == 0, rank["mine"]
 
 

@@ -3,19 +3,13 @@
 import gymnasium as gym
 import numpy as np
 import pytest
+from helpers import CART_SCENARIO
 
 import smc_gym  # noqa: F401
 from smc_gym.errors import ConfigError
 from smc_gym.scenarios import load_scenario, scenario_from_dict
 
-GOOD = {
-    "name": "mine",
-    "plant": "cartpole",
-    "duration": 2.0,
-    "initial_state": {"fixed": [0.1, 0, 0, 0]},
-    "reference": {"type": "sine", "amplitude": [0.5], "omega": [2.0]},
-    "settings": {"disturbance_scale": 0.5},
-}
+GOOD = {**CART_SCENARIO, "duration": 2.0, "settings": {"disturbance_scale": 0.5}}
 
 
 def test_good_dict_builds_and_runs():

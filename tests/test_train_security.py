@@ -116,44 +116,40 @@ def test_serialized_payload_in_checkpoint_data_never_runs_on_resume(ppo_run, tmp
     assert json.loads((run / "run.json").read_text())["timesteps"] >= 384
 
 
-def test_pickle_payload_in_a_pth_member_is_refused_naming_the_file(ppo_run, tmp_path):
-    run, marker = _copy(ppo_run, tmp_path)
-    d = ck.latest_checkpoint(run)
+def _pth_payload_in_the_optimizer(run: Path, d: Path, marker: Path) -> None:
     _pth_payload(d / "model.zip", marker, "policy.optimizer.pth")
-    with pytest.raises(ck.UnsafeRunFileError, match=r"model\.zip.*policy\.optimizer\.pth.*weights_only"):
-        runner.resume(run, argv=["test"], overrides={"timesteps": 384})
-    assert not marker.exists()
 
 
 # ------------------------------------------------------------------- normalisation / env state
-def test_reduce_pickle_in_place_of_the_statistics_is_refused(ppo_run, tmp_path):
-    run, marker = _copy(ppo_run, tmp_path)
-    d = ck.latest_checkpoint(run)
+def _reduce_pickle_in_place_of_the_statistics(run: Path, d: Path, marker: Path) -> None:
     (d / ck.ARRAYS).write_bytes(pickle.dumps(Payload(marker)))
     # the pre-safe file names are ignored, whatever they hold
     (d / "vecnormalize.pkl").write_bytes(pickle.dumps(Payload(marker)))
     (run / "vecnormalize.pkl").write_bytes(pickle.dumps(Payload(marker)))
-    with pytest.raises(ck.UnsafeRunFileError, match=r"arrays\.npz"):
-        runner.resume(run, argv=["test"], overrides={"timesteps": 384})
-    assert not marker.exists()
 
 
-def test_object_array_npz_is_refused(ppo_run, tmp_path):
-    run, marker = _copy(ppo_run, tmp_path)
-    d = ck.latest_checkpoint(run)
+def _object_array_npz(run: Path, d: Path, marker: Path) -> None:
     good = ck.read_npz(d / ck.ARRAYS)
     with open(d / ck.ARRAYS, "wb") as f:  # np.savez pickles object arrays into the .npy members
         np.savez(f, **dict(good, vn_obs_mean=np.array([Payload(marker)], dtype=object)))
-    with pytest.raises(ck.UnsafeRunFileError, match=r"arrays\.npz"):
-        runner.resume(run, argv=["test"], overrides={"timesteps": 384})
-    assert not marker.exists()
 
 
-def test_state_json_that_is_not_json_is_refused(ppo_run, tmp_path):
-    run, marker = _copy(ppo_run, tmp_path)
-    d = ck.latest_checkpoint(run)
+def _state_json_that_is_not_json(run: Path, d: Path, marker: Path) -> None:
     (d / "state.json").write_bytes(pickle.dumps(Payload(marker)))
-    with pytest.raises(ck.UnsafeRunFileError, match=r"state\.json"):
+
+
+@pytest.mark.parametrize("tamper,match", [
+    (_pth_payload_in_the_optimizer, r"model\.zip.*policy\.optimizer\.pth.*weights_only"),
+    (_reduce_pickle_in_place_of_the_statistics, r"arrays\.npz"),
+    (_object_array_npz, r"arrays\.npz"),
+    (_state_json_that_is_not_json, r"state\.json"),
+], ids=["pth_payload", "reduce_pickle_statistics", "object_array_npz", "state_json_not_json"])
+def test_tampered_checkpoint_file_is_refused_naming_it(ppo_run, tmp_path, tamper, match):
+    """A pickle in a .pth member, in place of the statistics or of state.json, or an object
+    array in arrays.npz: ``--resume`` refuses it, naming the file, and runs no payload."""
+    run, marker = _copy(ppo_run, tmp_path)
+    tamper(run, ck.latest_checkpoint(run), marker)
+    with pytest.raises(ck.UnsafeRunFileError, match=match):
         runner.resume(run, argv=["test"], overrides={"timesteps": 384})
     assert not marker.exists()
 

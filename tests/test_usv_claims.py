@@ -136,6 +136,13 @@ def samples(tr: MultiTrajectory, agent: str):
     return tr.t[:k], a.formation_errors[:k], a.controls
 
 
+def errors_of_both(tr: MultiTrajectory, other: MultiTrajectory, agent: str):
+    """t_k of ``tr`` and the z_k of ``agent`` in ``tr`` and in ``other`` (as :func:`samples`)."""
+    t, z, _ = samples(tr, agent)
+    _, z_other, _ = samples(other, agent)
+    return t, z, z_other
+
+
 def s1_of(tr: MultiTrajectory, agent: str) -> np.ndarray:
     a = tr[agent]
     o = a.observations[: len(a.controls)]
@@ -194,8 +201,7 @@ def test_U3_smooth_control(scenario):
 def test_U4_faster_than_asontsmc(scenario):
     fast, slow = episode(scenario, ASOF), episode(scenario, ASON)
     for a in AGENTS:
-        t, zf, _ = samples(fast, a)
-        _, zs, _ = samples(slow, a)
+        t, zf, zs = errors_of_both(fast, slow, a)
         assert t_set(zf, t) < t_set(zs, t), f"{a}: t_set ASOF {t_set(zf, t):.2f} vs ASON {t_set(zs, t):.2f} s"
         s_f, s_s = t_set(s1_of(fast, a), t), t_set(s1_of(slow, a), t)
         assert s_f < s_s, f"{a}: ||s1|| < 0.1 from {s_f:.2f} s (ASOF) vs {s_s:.2f} s (ASON)"
@@ -205,8 +211,7 @@ def test_U4_faster_than_asontsmc(scenario):
 def test_U5_yaw_settling_vs_39(scenario):
     asof, f39 = episode(scenario, ASOF), episode(scenario, F39)
     for a in AGENTS:
-        t, z, _ = samples(asof, a)
-        _, z39, _ = samples(f39, a)
+        t, z, z39 = errors_of_both(asof, f39, a)
         ts, ts39 = t_set(z[:, 2], t), t_set(z39[:, 2], t)
         assert ts <= 6.0, f"{a}: yaw t_set ASOF {ts:.2f} s (reference 4.91 / 5.09)"
         assert ts39 >= 10.0 and ts39 >= 2.0 * ts, f"{a}: yaw t_set [39] {ts39:.2f} s vs ASOF {ts:.2f} s"
@@ -216,8 +221,7 @@ def test_U6_39_reaches_pattern_but_slowly():
     asof, f39 = episode(DEFAULT, ASOF), episode(DEFAULT, F39)
     err = formation_errors_late(f39)
     assert err <= 0.15, f"[39] formation error over [20, 30] s = {err:.4f} (reference 0.098)"
-    t, z, _ = samples(asof, "usv_1")
-    _, z39, _ = samples(f39, "usv_1")
+    t, z, z39 = errors_of_both(asof, f39, "usv_1")
     assert t_set(z39[:, 2], t) >= 2.0 * t_set(z[:, 2], t)
 
 

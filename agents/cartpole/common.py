@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from agents.base import ComponentPolicy
+from smc_gym.backend import sig
 from smc_gym.dynamics import cartpole as cp
 
 # observation layout of smc_gym/CartPole-v0
@@ -25,3 +26,12 @@ class CartPolePolicy(ComponentPolicy):
             cp.f0(th, thd, p, xp),
             cp.g0(th, p, xp),
         )
+
+
+def terminal_terms(e, ed, g, xp):
+    """The terminal sliding-surface terms TSMC and GFTSMC share, with r = q/p (gains ``g``:
+    beta, p, q, eps_e): ``beta sig(e)^r`` (in s) and its time derivative
+    ``beta r |e|^(r-1) edot``, |e| guarded as max(|e|, eps_e) in that factor only [C]."""
+    r = g.q / g.p
+    ae = xp.maximum(xp.abs(e), g.eps_e)
+    return r, g.beta * sig(e, r, xp), g.beta * r * ae ** (r - 1.0) * ed

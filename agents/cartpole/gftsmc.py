@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from agents.cartpole.common import CartPolePolicy
+from agents.cartpole.common import CartPolePolicy, terminal_terms
 from smc_gym.backend import sig
 
 
@@ -33,11 +33,10 @@ class GFTSMC(CartPolePolicy):
     def law(self, o, s, xp):
         g = self.gains
         e, ed, rdd, f0, g0 = self.errors(o, xp)
-        r = g.q / g.p
-        sv = ed + g.alpha * e + g.beta * sig(e, r, xp)
-        ae = xp.maximum(xp.abs(e), g.eps_e)
+        r, term, dterm = terminal_terms(e, ed, g, xp)
+        sv = ed + g.alpha * e + term
         nu = (
-            f0 - rdd + g.alpha * ed + g.beta * r * ae ** (r - 1.0) * ed
+            f0 - rdd + g.alpha * ed + dterm
             + 0.5 * g.alpha * sv + (g.beta / 2.0**r) * sig(sv, 2.0 * r - 1.0, xp) + g.l_d * xp.sign(sv)
         )
         return [-nu / g0], s

@@ -12,8 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from agents.cartpole.common import CartPolePolicy
-from smc_gym.backend import sig
+from agents.cartpole.common import CartPolePolicy, terminal_terms
 
 
 @dataclass(frozen=True)
@@ -33,8 +32,7 @@ class TSMC(CartPolePolicy):
     def law(self, o, s, xp):
         g = self.gains
         e, ed, rdd, f0, g0 = self.errors(o, xp)
-        r = g.q / g.p
-        sv = ed + g.beta * sig(e, r, xp)
-        ae = xp.maximum(xp.abs(e), g.eps_e)
-        nu = f0 - rdd + g.beta * r * ae ** (r - 1.0) * ed + (g.l_d + g.gamma) * xp.sign(sv)
+        _, term, dterm = terminal_terms(e, ed, g, xp)
+        sv = ed + term
+        nu = f0 - rdd + dterm + (g.l_d + g.gamma) * xp.sign(sv)
         return [-nu / g0], s

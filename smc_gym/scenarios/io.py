@@ -34,7 +34,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from smc_gym.config import check_duration, is_real
+from smc_gym.config import as_float, check_duration, is_real
 from smc_gym.errors import ConfigError
 from smc_gym.scenarios.base import (
     DESCRIPTION_MAX,
@@ -72,12 +72,7 @@ def _keys(d: Any, allowed: set[str], required: set[str], where: str) -> None:
 
 def _numbers(v: Any, where: str, depth: int = 1) -> tuple:
     if depth == 0:
-        if not is_real(v):
-            raise ConfigError(f"{where}: expected a finite number, got {v!r}")
-        try:
-            f = float(v)
-        except OverflowError:
-            f = math.inf
+        f = as_float(v) if is_real(v) else math.nan
         if not math.isfinite(f):
             raise ConfigError(f"{where}: expected a finite number, got {v!r}")
         return f  # type: ignore[return-value]
