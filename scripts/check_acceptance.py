@@ -3,8 +3,8 @@
     python scripts/check_acceptance.py RUN_DIR --plant qtr [--model best_model.zip] [--workers 2]
 
 Exports ``RUN_DIR/MODEL`` (with the VecNormalize statistics saved with it) to a temporary
-folder, exactly as :func:`train.runner.export_policy` ships it, and scores it against its base
-SMC over the whole acceptance grid (:data:`train.runner.ACCEPTANCE_SETTINGS`) on the held-out
+folder, exactly as :func:`train.export.export_policy` ships it, and scores it against its base
+SMC over the whole acceptance grid (:data:`eval.acceptance.ACCEPTANCE_SETTINGS`) on the held-out
 seed of the shipped evaluation, with the leaderboard's metrics: one row per setting, ratio of
 the primary metric and of the chattering index, and whether it passes (<= 0.9 and <= 1.2).
 """
@@ -20,7 +20,8 @@ from pathlib import Path
 
 import smc_gym  # noqa: F401 - registers the ids
 from agents.learned import ResidualPolicy
-from train.runner import ACCEPTANCE_SETTINGS, SHIPPED_EVAL_SEEDS, export_policy, grid_eval
+from eval.acceptance import ACCEPTANCE_SETTINGS, SHIPPED_EVAL_SEEDS, grid_eval
+from train.export import export_policy
 
 
 def main(argv=None) -> int:

@@ -10,7 +10,7 @@ learning: a hand-written residual with the same semantics as :class:`smc_gym.wra
 steps the residual ``a = clip(-(kp e + kd edot) / scale, -1, 1)`` is computed from the OBSERVED
 tracking error and held; ``u = clip(u_base + scale a)`` to the actuator box), scored with the
 leaderboard's own episode metrics (``eval.episodes.episode_metrics``) on the acceptance grid
-(``train.runner.ACCEPTANCE_SETTINGS``) at a held-out seed.
+(``eval.acceptance.ACCEPTANCE_SETTINGS``) at a held-out seed.
 
 It is a diagnostic, not a shipped policy: it uses only what a policy may use (observation,
 ``env.dt``), but its gains were picked by hand from a couple of trials, not learned.
@@ -27,12 +27,12 @@ import numpy as np
 
 import agents
 import smc_gym  # noqa: F401 - registers the ids
+from eval.acceptance import ACCEPTANCE_SETTINGS
 from eval.episodes import episode_metrics
 from eval.protocol import get_protocol
 from smc_gym.registration import RESIDUAL_ENVS
 from smc_gym.rollout import rollout
 from smc_gym.scenarios import get_scenario
-from train.runner import ACCEPTANCE_SETTINGS
 
 SEED = 200_000  # the paper seed of the shipped-policy evaluation; never a training seed
 
@@ -89,6 +89,15 @@ def score(env_id: str, setting: dict, policy_fn) -> dict:
     return {"primary": m[proto.primary], "ci": m["ci"], "unit": proto.primary_unit}
 
 
+def compare(b: dict, r: dict, setting: dict) -> tuple[float, float, bool, str]:
+    """Base ``b`` against residual ``r`` (scores of one setting): the primary and CI ratios,
+    whether the residual passes (primary ratio <= 0.9, CI ratio <= 1.2), and the setting as text."""
+    ratio = r["primary"] / b["primary"] if b["primary"] else math.nan
+    ci = r["ci"] / b["ci"] if b["ci"] else math.nan
+    desc = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in setting.items())
+    return ratio, ci, ratio <= 0.9 and ci <= 1.2, desc
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--plant", nargs="*", default=["qtr", "hover", "cartpole"], choices=sorted(PLANTS))
@@ -114,12 +123,9 @@ def main(argv=None) -> int:
         for st in settings:
             b = score(env_id, st, lambda env, base=base: agents.make_policy(base, env))
             r = score(env_id, st, lambda env, a=(base, scale, period, idx, kp, kd): ScriptedResidual(env, *a))
-            ratio = r["primary"] / b["primary"] if b["primary"] else math.nan
-            ci = r["ci"] / b["ci"] if b["ci"] else math.nan
-            ok = ratio <= 0.9 and ci <= 1.2
+            ratio, ci, ok, desc = compare(b, r, st)
             n_pass += ok
             worst = max(worst, ratio)
-            desc = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in st.items())
             print(f"| {desc} | {b['primary']:.5g} | {r['primary']:.5g} | {ratio:.3f} | {ci:.3f} | {'yes' if ok else 'no'} |")
         print(f"\n{plant}: {n_pass}/{len(settings)} settings pass; worst primary ratio {worst:.3f}; "
               f"{time.perf_counter() - t0:.0f} s")

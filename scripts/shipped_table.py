@@ -3,7 +3,7 @@
     python scripts/shipped_table.py
 
 Reads ``agents/trained/<plant>_{residual,rl}/eval.json`` (written by
-:func:`train.runner.record_shipped_eval`, reproduced by tests/test_shipped_policies.py) and
+:func:`eval.acceptance.record_shipped_eval`, reproduced by tests/test_shipped_policies.py) and
 ``run.json``, and prints, per env: the base SMC, the residual and the pure-RL policy with the
 grid means of the primary metric and of the chattering index on the seed they share, the
 acceptance count of the residual (primary <= 0.9 x base and CI <= 1.2 x base on every row),

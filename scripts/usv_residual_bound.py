@@ -15,7 +15,7 @@ OBSERVED generalized formation error, rotated into the body frame::
 
 Scored with the leaderboard's own episode metrics (``eval.episodes.episode_metrics`` under
 ``eval.protocol.get_protocol("smc_gym/USVFormation-v0")``: IAE_z and the normalised chattering
-index) on ``train.runner.ACCEPTANCE_SETTINGS["usv"]`` at seed 200000, the base and the residual
+index) on ``eval.acceptance.ACCEPTANCE_SETTINGS["usv"]`` at seed 200000, the base and the residual
 each on its own fresh env.
 
 Measured 2026-12-13 (``python scripts/usv_residual_bound.py``, i.e. the defaults
@@ -56,21 +56,21 @@ from __future__ import annotations
 
 import argparse
 import datetime
-import math
 import time
 from typing import Any
 
 import gymnasium as gym
 import numpy as np
+from residual_bounds import compare  # scripts/residual_bounds.py, next to this script
 
 import agents
 import smc_gym  # noqa: F401 - registers the ids
+from eval.acceptance import ACCEPTANCE_SETTINGS
 from eval.episodes import episode_metrics
 from eval.protocol import get_protocol
 from smc_gym.registration import RESIDUAL_ENVS
 from smc_gym.rollout import rollout
 from smc_gym.scenarios import get_scenario
-from train.runner import ACCEPTANCE_SETTINGS
 from train.warmstart import usv_pd_action
 
 SEED = 200_000  # the paper seed of the shipped-policy evaluation; never a training seed
@@ -138,7 +138,7 @@ class ScriptedResidual:
 
 
 def score(setting: dict, policy_fn, seed: int = SEED) -> dict:
-    """IAE_z, CI and the share of IAE_z in the first 3 s of one episode (as train.runner.policy_episode)."""
+    """IAE_z, CI and the share of IAE_z in the first 3 s of one episode (as eval.acceptance.policy_episode)."""
     st = dict(setting)
     scenario = st.pop("scenario")
     env = gym.make(ENV_ID, scenario=scenario, disable_env_checker=True, **st)
@@ -174,12 +174,9 @@ def main(argv=None) -> int:
     for st in settings:
         b = score(st, lambda env: agents.make_policy(BASE, env), args.seed)
         r = score(st, lambda env: ScriptedResidual(env, params), args.seed)
-        ratio = r["primary"] / b["primary"] if b["primary"] else math.nan
-        ci = r["ci"] / b["ci"] if b["ci"] else math.nan
-        ok = ratio <= 0.9 and ci <= 1.2
+        ratio, ci, ok, desc = compare(b, r, st)
         n_pass += ok
         worst = max(worst, ratio)
-        desc = ", ".join(f"{k}={v:.4g}" if isinstance(v, float) else f"{k}={v}" for k, v in st.items())
         print(f"| {desc} | {b['primary']:.5g} | {r['primary']:.5g} | {ratio:.3f} | {ci:.3f} | "
               f"{b['early'] / b['primary']:.2f} | {'yes' if ok else 'no'} |")
     print(f"\nusv: {n_pass}/{len(settings)} settings pass; worst IAE_z ratio {worst:.3f}; {time.perf_counter() - t0:.0f} s")

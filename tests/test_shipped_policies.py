@@ -12,8 +12,8 @@ import torch
 import agents
 import smc_gym  # noqa: F401
 from agents import learned
+from eval import acceptance
 from smc_gym.errors import ConfigError
-from train import runner
 
 SHIPPED = [(plant, kind, d) for plant in ("cartpole", "qtr", "hover", "usv") for kind, d in learned.shipped_folders(plant).items()]
 IDS = [f"{p}_{k}" for p, k, _ in SHIPPED]
@@ -106,7 +106,7 @@ def test_record_refuses_training_seeds(tmp_path):
     folder = learned.shipped_folders("cartpole")["residual"]
     (tmp_path / "run.json").write_text((folder / "run.json").read_text())
     with pytest.raises(ConfigError, match="used in training"):
-        runner.record_shipped_eval("cartpole", "residual", folder=tmp_path, seeds=(0, 200000))
+        acceptance.record_shipped_eval("cartpole", "residual", folder=tmp_path, seeds=(0, 200000))
 
 
 @pytest.fixture(scope="module")
@@ -116,7 +116,7 @@ def first_rows():
     for plant, kind, folder in SHIPPED:
         rec = _rec(folder)
         old = _first_row(rec)
-        out[plant, kind] = (rec, old, runner.policy_episode(runner.PLAIN_IDS[plant], old["policy"], old["setting"], old["seed"]))
+        out[plant, kind] = (rec, old, acceptance.policy_episode(acceptance.PLAIN_IDS[plant], old["policy"], old["setting"], old["seed"]))
     return out
 
 
@@ -138,7 +138,7 @@ def test_recorded_grid_reproduced(request, plant, kind, folder):
     rec = _rec(folder)
     tol = rec["tolerance"]
     for old in rec["rows"]:
-        new = runner.policy_episode(runner.PLAIN_IDS[plant], old["policy"], old["setting"], old["seed"])
+        new = acceptance.policy_episode(acceptance.PLAIN_IDS[plant], old["policy"], old["setting"], old["seed"])
         for k in REPRO_KEYS:
             assert new[k] == pytest.approx(old[k], rel=tol["rtol"], abs=tol["atol"]), (old["setting"], old["policy"], k)
 
@@ -148,7 +148,7 @@ def test_acceptance_grids_cover_the_trained_ranges():
     factor multiplies the scenario's OWN disturbance_scale (qtr_step_paper_scale: pi/180)."""
     from smc_gym.scenarios import get_scenario
 
-    A = runner.ACCEPTANCE_SETTINGS
+    A = acceptance.ACCEPTANCE_SETTINGS
     assert len(A["cartpole"]) == 18 and len(A["qtr"]) == 18 and len(A["hover"]) == 45 and len(A["usv"]) == 9
     deg = math.pi / 180.0
     own = get_scenario("qtr_step_paper_scale", "qtr").settings["disturbance_scale"]
@@ -159,7 +159,7 @@ def test_acceptance_grids_cover_the_trained_ranges():
     assert {st["inertia_scale"] for st in A["qtr"]} == {0.82, 1.0, 1.18}
     assert {st["inertia_scale"] for st in A["hover"]} == {0.85, 1.0, 1.15}
     assert {st["disturbance_scale"] for st in A["hover"] + A["usv"]} == {0.0, 1.0, 2.0}
-    assert {st["scenario"] for st in A["hover"]} == set(runner.PAPER_SCENARIOS["hover"])
+    assert {st["scenario"] for st in A["hover"]} == set(acceptance.PAPER_SCENARIOS["hover"])
     # the env runs the scenario's Delta M scaled as intended
     st = next(s for s in A["qtr"] if s["scenario"] == "qtr_step_paper_scale" and s["disturbance_scale"] > 1.5 * deg)
     env = gym.make("smc_gym/QTRAttitude-v0", **st)
@@ -190,8 +190,8 @@ def acceptance_failures(plant):
     key = lambda r: (json.dumps(r["setting"], sort_keys=True), r["seed"])  # noqa: E731
     by_base = {key(r): r for r in brows}
     res_rows = [r for r in rec["rows"] if r["policy"] == rec["policy"]]
-    assert len(res_rows) == len(runner.ACCEPTANCE_SETTINGS[plant]) * len(rec["seeds"])
-    assert [r["setting"] for r in res_rows[:: len(rec["seeds"])]] == runner.ACCEPTANCE_SETTINGS[plant]
+    assert len(res_rows) == len(acceptance.ACCEPTANCE_SETTINGS[plant]) * len(rec["seeds"])
+    assert [r["setting"] for r in res_rows[:: len(rec["seeds"])]] == acceptance.ACCEPTANCE_SETTINGS[plant]
     fails = []
     for r in res_rows:
         b = by_base[key(r)]
@@ -245,9 +245,9 @@ def test_residual_acceptance(plant):
 
 
 def test_grid_eval_workers_give_the_same_rows():
-    st = runner.ACCEPTANCE_SETTINGS["cartpole"][:2]
-    one = runner.grid_eval("cartpole", ["cartpole/ftsmc_sta"], settings=st)
-    two = runner.grid_eval("cartpole", ["cartpole/ftsmc_sta"], settings=st, workers=2)
+    st = acceptance.ACCEPTANCE_SETTINGS["cartpole"][:2]
+    one = acceptance.grid_eval("cartpole", ["cartpole/ftsmc_sta"], settings=st)
+    two = acceptance.grid_eval("cartpole", ["cartpole/ftsmc_sta"], settings=st, workers=2)
     assert one == two and len(one) == 2
 
 

@@ -235,3 +235,27 @@ def test_make_env_round_trip(tmp_path):
         train.make_env(tmp_path / "nowhere")
     with pytest.raises(ConfigError, match="scenario must be None"):
         train.make_env(out, training=True, scenario="cartpole_paper_case1")
+
+
+def test_run_config_is_typed_over_every_run_key():
+    """train.run_config.RunConfig has one field per run key; an absent key takes the default
+    smc-train has always used for it, a key given as null stays None; a mapping is read at the
+    boundary, never written back (config.yml keeps the resolved mapping)."""
+    import dataclasses
+
+    from train.config import RUN_KEYS, split_config
+    from train.run_config import RunConfig
+
+    assert {f.name for f in dataclasses.fields(RunConfig)} == set(RUN_KEYS)
+    empty = RunConfig.of({})
+    assert (empty.rescale_action, empty.base_action_in_obs, empty.policy, empty.noise_std) == (True, True, "MlpPolicy", 0.1)
+    assert RunConfig.of({"rescale_action": None}).rescale_action is None
+    cfg = resolve_config(RID, "ppo", overrides=["chatter_coef=0.25", "train_variants=[{duration: 1.0}]"])
+    run = RunConfig.of(cfg)  # the algorithm keywords are left out
+    assert run == RunConfig.of(split_config(cfg)[0]) and run.chatter_coef == 0.25
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        run.chatter_coef = 1.0  # type: ignore[misc]
+    before = json.dumps(cfg, sort_keys=True)
+    members = runner.train_mixture(cfg)
+    assert all(isinstance(r, RunConfig) for _, r in members) and members[0][1].env_kwargs["duration"] == 1.0
+    assert json.dumps(cfg, sort_keys=True) == before  # the mapping is never written to

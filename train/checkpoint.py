@@ -29,6 +29,9 @@ each env is put back mid-episode by replaying its episode (see
 :class:`EpisodeRecorder`), then the RNGs are restored. ``checkpoints/latest.json`` names the
 newest complete checkpoint; it is replaced atomically after the folder is complete, so the
 loader never sees a half-written checkpoint. The two newest checkpoints are kept.
+
+The safe file formats live in :mod:`train.safe_io`, the signal handling in
+:mod:`train.signals`; both are re-exported here.
 """
 
 from __future__ import annotations
@@ -37,8 +40,6 @@ import io
 import json
 import random
 import shutil
-import signal
-import zipfile
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -46,176 +47,31 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 
-from smc_gym import atomic
-from smc_gym.errors import ConfigError
+from train.safe_io import (  # noqa: F401 - re-exported (the run files' one safe I/O)
+    MAX_MEMBER_BYTES,
+    UnsafeRunFileError,
+    _jsonable,
+    _read_member,
+    atomic_write,
+    atomic_write_json,
+    atomic_write_npz,
+    atomic_write_path,
+    atomic_write_text,
+    load_weights,
+    read_json,
+    read_npz,
+    read_zip_tensors,
+    zip_num_timesteps,
+)
+from train.signals import GracefulExit, StopAtBoundary  # noqa: F401 - re-exported
 
 CKPT_DIR = "checkpoints"
 LATEST = "latest.json"
 ARRAYS = "arrays.npz"
 REPLAY_BUFFER = "replay_buffer.npz"
 SDE = "sde_noise.pth"
-MAX_MEMBER_BYTES = 256 * 1024 * 1024
 # SB3 attributes (kept in the pickled ``data`` member) that continuing the training needs
 COUNTERS = ("num_timesteps", "_n_updates", "_episode_num", "_current_progress_remaining", "_total_timesteps")
-
-
-class UnsafeRunFileError(ConfigError):
-    """A run-folder file that is not in the expected safe format (never executed, refused)."""
-
-
-# ---------------------------------------------------------------------------- atomic files
-def atomic_write(path: str | Path, write: Callable[[Any], None], mode: str = "wb") -> Path:
-    """Write ``path`` atomically: ``write(fileobj)`` into a temp file next to it, then rename."""
-    with atomic.atomic_open(path, mode) as f:
-        write(f)
-    return Path(path)
-
-
-def atomic_write_path(path: str | Path, write: Callable[[str], None]) -> Path:
-    """Like :func:`atomic_write` for writers that take a file NAME (SB3 ``save``): the temp
-    name keeps the suffix so SB3 adds none."""
-    atomic.write_with(path, write)
-    return Path(path)
-
-
-def atomic_write_text(path: str | Path, text: str) -> Path:
-    return atomic_write(path, lambda f: f.write(text), mode="w")
-
-
-def atomic_write_json(path: str | Path, data: Any) -> Path:
-    return atomic_write_text(path, json.dumps(data, indent=2, sort_keys=True, default=_jsonable) + "\n")
-
-
-def atomic_write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> Path:
-    """``np.savez`` of plain numeric arrays, atomically (read back with :func:`read_npz`)."""
-    return atomic_write(path, lambda f: np.savez(f, **{k: np.asarray(v) for k, v in arrays.items()}))
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, Path):
-        return str(v)
-    raise TypeError(f"not JSON serialisable: {type(v).__name__}")
-
-
-# --------------------------------------------------------------------------- safe reading
-def read_json(path: str | Path) -> Any:
-    """Plain JSON (parsing JSON runs no code); a file that is not JSON is refused, naming it."""
-    try:
-        return json.loads(Path(path).read_text(encoding="utf-8"))
-    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise UnsafeRunFileError(f"{path}: not plain JSON ({type(exc).__name__}: {exc}); refused") from exc
-
-
-def read_npz(path: str | Path) -> dict[str, np.ndarray]:
-    """The arrays of an ``.npz`` read with ``allow_pickle=False``: numeric/bool arrays only;
-    a pickle, an object array or anything else is refused with an error naming the file."""
-    try:
-        with np.load(path, allow_pickle=False) as z:
-            if not hasattr(z, "files"):
-                raise ValueError("a single .npy array, not an .npz archive")
-            out = {k: z[k] for k in z.files}
-    except FileNotFoundError:
-        raise
-    except Exception as exc:  # noqa: BLE001 - np.load refuses pickles / object arrays with ValueError
-        raise UnsafeRunFileError(f"{path}: not a plain .npz of numeric arrays "
-                                 f"({type(exc).__name__}: {str(exc)[:200]}); refused, nothing was executed") from exc
-    for k, v in out.items():
-        if v.dtype.kind not in "biuf":
-            raise UnsafeRunFileError(f"{path}: array {k!r} has dtype {v.dtype}, not a numeric dtype; refused")
-    return out
-
-
-def _read_member(zf: zipfile.ZipFile, name: str, path: Path, limit: int = MAX_MEMBER_BYTES) -> bytes:
-    """One zip member, in memory, refused past ``limit`` bytes (declared AND decompressed)."""
-    info = zf.getinfo(name)
-    if info.file_size > limit:
-        raise UnsafeRunFileError(f"{path}: member {name!r} is {info.file_size} bytes (limit {limit}); refused")
-    with zf.open(info) as fh:
-        raw = fh.read(limit + 1)
-    if len(raw) > limit:
-        raise UnsafeRunFileError(f"{path}: member {name!r} exceeds {limit} bytes; refused")
-    return raw
-
-
-def read_zip_tensors(path: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
-    """The ``*.pth`` members of an SB3 zip, each through ``torch.load(weights_only=True)``
-    (size-limited in-memory reads); the pickled ``data`` member is never read. Returns
-    (state dicts by object name, pytorch variables)."""
-    import torch
-
-    path = Path(path)
-    try:
-        zf = zipfile.ZipFile(path)
-    except (zipfile.BadZipFile, OSError) as exc:
-        raise UnsafeRunFileError(f"{path}: not an SB3 zip ({exc}); refused") from exc
-    params: dict[str, Any] = {}
-    variables: dict[str, Any] = {}
-    with zf:
-        names = zf.namelist()
-        if len(names) > 100:
-            raise UnsafeRunFileError(f"{path}: {len(names)} zip members (an SB3 zip has < 10); refused")
-        for name in names:
-            if not name.endswith(".pth"):
-                continue
-            raw = _read_member(zf, name, path)
-            try:
-                obj = torch.load(io.BytesIO(raw), map_location="cpu", weights_only=True)
-            except Exception as exc:  # noqa: BLE001 - the restricted unpickler refuses code
-                msg = str(exc).splitlines()[0][:200] if str(exc) else ""
-                raise UnsafeRunFileError(
-                    f"{path}: member {name!r} refused by torch.load(weights_only=True) "
-                    f"({type(exc).__name__}: {msg}); nothing was executed"
-                ) from exc
-            if not isinstance(obj, dict):
-                raise UnsafeRunFileError(f"{path}: member {name!r} is a {type(obj).__name__}, not a state dict")
-            if name == "pytorch_variables.pth":
-                variables = obj
-            else:
-                params[name[: -len(".pth")]] = obj
-    if "policy" not in params:
-        raise UnsafeRunFileError(f"{path}: no 'policy.pth' member (not an SB3 model zip)")
-    return params, variables
-
-
-def zip_num_timesteps(path: str | Path) -> int | None:
-    """``num_timesteps`` of an SB3 zip, read as plain JSON from its ``data`` member (every
-    other field ignored, nothing unpickled); None if absent."""
-    try:
-        with zipfile.ZipFile(path) as zf:
-            raw = _read_member(zf, "data", Path(path), 16 * 1024 * 1024)
-        v = json.loads(raw.decode("utf-8")).get("num_timesteps")
-    except (KeyError, zipfile.BadZipFile, OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
-        return None
-    return int(v) if isinstance(v, int) and not isinstance(v, bool) else None
-
-
-def load_weights(model: Any, path: str | Path) -> None:
-    """Put the weights, optimizer states and torch variables (SAC's ``log_ent_coef``) of the SB3
-    zip ``path`` into ``model`` (built from the run's config), without unpickling ``data``."""
-    import torch
-    from stable_baselines3.common.save_util import recursive_setattr
-
-    params, variables = read_zip_tensors(path)
-    names, var_names = model._get_torch_save_params()
-    if set(params) != set(names):
-        raise UnsafeRunFileError(f"{path}: members {sorted(params)} do not match the model's {sorted(names)} "
-                                 f"(not a checkpoint of this run's algorithm/config)")
-    try:
-        model.set_parameters(params, exact_match=True, device=model.device)
-    except (RuntimeError, ValueError, KeyError) as exc:
-        raise UnsafeRunFileError(f"{path}: weights do not fit the model rebuilt from the run's config: "
-                                 f"{str(exc).splitlines()[0][:300]}") from exc
-    for name in var_names:
-        t = variables.get(name)
-        if t is None:
-            continue
-        if not isinstance(t, torch.Tensor):
-            raise UnsafeRunFileError(f"{path}: pytorch variable {name!r} is not a tensor")
-        recursive_setattr(model, f"{name}.data", t.data)
 
 
 # ------------------------------------------------------------------------------ RNG states
@@ -600,46 +456,6 @@ def _restore_sde_once(model: Any, path: Path) -> None:
     target.reset_noise = reset_noise_once
 
 
-# ---------------------------------------------------------------------------------- signals
-class GracefulExit:
-    """Turn the first SIGINT/SIGTERM into a flag (training stops at the next rollout boundary,
-    a checkpoint is saved there, the process exits with 128 + signal number); a second one
-    exits at once."""
-
-    def __init__(self) -> None:
-        self.signum: int | None = None
-        self._old: dict[int, Any] = {}
-
-    def _handler(self, signum: int, frame: Any) -> None:
-        if self.signum is not None:
-            raise KeyboardInterrupt
-        self.signum = signum
-
-    def install(self) -> GracefulExit:
-        for s in (signal.SIGINT, signal.SIGTERM):
-            self._old[s] = signal.signal(s, self._handler)
-        return self
-
-    def restore(self) -> None:
-        for s, h in self._old.items():
-            signal.signal(s, h)
-        self._old.clear()
-
-    @property
-    def requested(self) -> bool:
-        return self.signum is not None
-
-    @property
-    def exit_code(self) -> int:
-        return 128 + int(self.signum or 0)
-
-
-class StopAtBoundary(Exception):
-    """Raised by the checkpoint callback at a rollout boundary after a signal (checkpoint saved)."""
-
-    def __init__(self, checkpoint: Path) -> None:
-        super().__init__(str(checkpoint))
-        self.checkpoint = checkpoint
 
 
 def make_callbacks(run_dir: Path, every: int, stopper: GracefulExit, extra: Callable[[], dict] | None = None,

@@ -11,17 +11,20 @@ For SB3 the parallel env becomes a VecEnv with one entry per follower (SuperSuit
 ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1(..., base_class="stable_baselines3")``),
 so one policy is trained on every follower's experience (parameter sharing). ``n_envs``
 copies of the formation are concatenated. Training episodes are reset with seeds drawn from
-``train_seed_range`` (as in :mod:`train.runner`).
+``train_seed_range`` (as in :mod:`train.envs`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 from gymnasium import spaces
 
-from train.runner import Evaluator, eval_plan
+from train.envs import train_mixture
+from train.evaluation import Evaluator, eval_plan, step_iae, step_variation
+from train.run_config import RunConfig
 
 try:  # pettingzoo is a core dependency; keep the import error readable
     from pettingzoo import ParallelEnv
@@ -108,10 +111,15 @@ class ResidualParallelEnv(ParallelEnv):
         return self._agent_obs(obs), infos
 
     def step(self, actions: dict):
-        delta = {a: self.scale * np.clip(np.asarray(actions[a], np.float64), -1.0, 1.0) for a in self.agents}
+        from smc_gym.wrappers.residual import (  # the one residual composition
+            apply_residual,
+            residual_delta,
+        )
+
+        delta = {a: residual_delta(actions[a], self.scale) for a in self.agents}
         total = dict.fromkeys(self.agents, 0.0)
         for _ in range(self.agent_period):
-            u = {a: np.minimum(np.maximum(self._u_base[a] + delta[a], self._low), self._high) for a in self.agents}
+            u = {a: apply_residual(self._u_base[a], delta[a], self._low, self._high) for a in self.agents}
             obs, rew, term, trunc, infos = self.par.step(u)
             for a, r in rew.items():
                 total[a] = total.get(a, 0.0) + float(r)
@@ -145,26 +153,27 @@ class ResidualParallelEnv(ParallelEnv):
         self._seed_rng.bit_generator.state = state
 
 
-def make_residual_parallel(spec: dict[str, Any], run: dict[str, Any], scenario: str | None, training: bool,
-                           seed: int | None = None) -> ResidualParallelEnv:
+def make_residual_parallel(spec: dict[str, Any], run: RunConfig | Mapping[str, Any], scenario: str | None,
+                           training: bool, seed: int | None = None) -> ResidualParallelEnv:
     from smc_gym.envs import usv_formation_v0
 
-    kw = dict(run.get("env_kwargs") or {})
+    run = RunConfig.of(run)
+    kw = dict(run.env_kwargs or {})
     if scenario is not None:
         kw["scenario"] = scenario
     par = usv_formation_v0.parallel_env(**kw)
     return ResidualParallelEnv(
         par, base=spec["base"], scale=spec.get("scale") or USV_SCALE, agent_period=int(spec.get("agent_period", 1)),
-        seed_range=tuple(run.get("train_seed_range") or (0, 900)) if training else None, seed=seed,
-        chatter_coef=float(run.get("chatter_coef") or 0.0) if training else 0.0,
-        action_coef=float(run.get("action_coef") or 0.0) if training else 0.0,
-        base_action_in_obs=bool(run.get("base_action_in_obs", True)),
+        seed_range=tuple(run.train_seed_range or (0, 900)) if training else None, seed=seed,
+        chatter_coef=float(run.chatter_coef or 0.0) if training else 0.0,
+        action_coef=float(run.action_coef or 0.0) if training else 0.0,
+        base_action_in_obs=bool(run.base_action_in_obs),
     )
 
 
 class ScenarioMixtureParallel(ParallelEnv):
     """One of several :class:`ResidualParallelEnv` (same agents and spaces) per episode, drawn
-    from the reset seed's generator: the parallel analogue of :class:`train.runner.ScenarioMixture`,
+    from the reset seed's generator: the parallel analogue of :class:`train.shaping.ScenarioMixture`,
     so that parameter-shared training covers every member of ``train_mixture(run)``."""
 
     metadata = ResidualParallelEnv.metadata
@@ -218,15 +227,14 @@ class ScenarioMixtureParallel(ParallelEnv):
             m.set_seed_state(st)
 
 
-def make_multiagent_vec_env(spec: dict[str, Any], run: dict[str, Any], seed: int, n_envs: int, vec: str):
+def make_multiagent_vec_env(spec: dict[str, Any], run: RunConfig | Mapping[str, Any], seed: int, n_envs: int,
+                            vec: str):
     """SB3 VecEnv with one entry per follower of ``n_envs`` formations (parameter sharing)."""
     import supersuit as ss
     from stable_baselines3.common.vec_env import VecMonitor
 
     spec.setdefault("scale", list(USV_SCALE))
     spec.setdefault("agent_period", 1)
-    from train.runner import train_mixture
-
     members = [make_residual_parallel(spec, r, scen, training=True, seed=int(seed) + k)
                for k, (scen, r) in enumerate(train_mixture(run))]
     par = members[0] if len(members) == 1 else ScenarioMixtureParallel(members, seed=int(seed))
@@ -275,7 +283,8 @@ class MultiAgentEvaluator(Evaluator):
     dt |eta_i - (eta_L + E_iL)|; ``ci``: sum over followers of sum|tau_k - tau_(k-1)| / T.
     """
 
-    def __init__(self, spec: dict[str, Any], run: dict[str, Any]) -> None:
+    def __init__(self, spec: dict[str, Any], run: RunConfig | Mapping[str, Any]) -> None:
+        run = RunConfig.of(run)
         self.plan = eval_plan(run)
         self.envs = {sc: make_residual_parallel(spec, run, sc, training=False) for sc, _ in self.plan}
 
@@ -294,10 +303,10 @@ class MultiAgentEvaluator(Evaluator):
             for a, inf in infos.items():
                 ret += float(rew.get(a, 0.0))
                 e = np.asarray(inf["state"])[:3] - np.asarray(inf["reference"])
-                iae += float(np.sum(np.abs(e))) * (t - t_end)
+                iae += step_iae(e, t - t_end)
                 u = np.asarray(inf["control"], np.float64)
                 if a in u_prev:
-                    tv += float(np.sum(np.abs(u - u_prev[a])))
+                    tv += step_variation(u_prev[a], u)
                 u_prev[a] = u
                 diverged |= bool(inf.get("diverged", False))
             t_end = t

@@ -5,12 +5,11 @@ observation of the run's env: the residual env with its base controller (or the 
 with ``RescaleAction`` to [-1, 1] for pure RL), ``base_action_in_obs``, and ``ObsSelect``
 with the run's ``obs_indices``. :func:`make_env` builds exactly that env from what the run
 recorded (``run.json``: the env spec and seed; ``config.yml``: the resolved config), with
-train.runner's own builders, so that ``model.predict(obs)`` works on its observations.
+the builders of smc-train (:mod:`train.envs`, :mod:`train.multiagent`), so that ``model.predict(obs)`` works on its observations.
 """
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -19,23 +18,13 @@ from smc_gym.errors import ConfigError
 
 def run_record(run_dir: str | Path) -> tuple[dict[str, Any], dict[str, Any]]:
     """(run.json, config.yml) of a run folder, as :func:`train.runner.train` wrote them (read by
-    the runner's own reader when it has one, the one ``--resume`` uses)."""
-    from train import runner
+    :func:`train.metadata.read_run`, the reader ``--resume`` uses)."""
+    from train.metadata import read_run
 
     run_dir = Path(run_dir)
     if not (run_dir / "run.json").is_file() or not (run_dir / "config.yml").is_file():
         raise ConfigError(f"{str(run_dir)!r} is not a run folder of smc-train (no run.json/config.yml)")
-    reader = getattr(runner, "_read_run", None)
-    if reader is not None:
-        meta, cfg = reader(run_dir)
-    else:  # pragma: no cover - older runner
-        import yaml
-
-        try:
-            meta = json.loads((run_dir / "run.json").read_text(encoding="utf-8"))
-            cfg = yaml.safe_load((run_dir / "config.yml").read_text(encoding="utf-8"))
-        except (json.JSONDecodeError, yaml.YAMLError) as exc:
-            raise ConfigError(f"{run_dir}: unreadable run.json/config.yml: {exc}") from exc
+    meta, cfg = read_run(run_dir)
     if not isinstance(meta, dict) or not isinstance(meta.get("spec"), dict) or not isinstance(cfg, dict):
         raise ConfigError(f"{run_dir}: run.json has no env spec (not written by smc-train?)")
     return meta, cfg
@@ -75,46 +64,36 @@ def make_env(run_dir: str | Path, training: bool = False, scenario: str | None =
     Observation normalisation is NOT applied: when the run's config has ``normalize``, the
     model was trained on observations normalised by SB3's VecNormalize, whose statistics are in
     the run folder (``vecnormalize.npz`` for ``model.zip``, ``vecnormalize_best.npz`` for
-    ``best_model.zip``: :func:`train.runner.vecnormalize_file`). Apply them to each
+    ``best_model.zip``: :func:`train.artifacts.vecnormalize_file`). Apply them to each
     observation with :func:`obs_normalizer`::
 
         norm = train.obs_normalizer(RUN, "model.zip")   # None if not normalised
         action, _ = model.predict(norm(obs) if norm else obs, deterministic=True)
     """
-    from train import runner
     from train.config import split_config
+    from train.evaluation import eval_plan
+    from train.run_config import RunConfig
+    from train.targets import target_of
 
     run_dir = Path(run_dir)
     meta, cfg = run_record(run_dir)
     spec = dict(meta["spec"])
-    run, _ = split_config(cfg)
+    target = target_of(spec)
+    run = RunConfig.of(split_config(cfg)[0])
     if env_kwargs:
         if not isinstance(env_kwargs, dict):
             raise ConfigError(f"env_kwargs must be a mapping, got {env_kwargs!r}")
-        run["env_kwargs"] = {**(run.get("env_kwargs") or {}), **env_kwargs}
-    multi = spec.get("kind") == "multiagent"
+        run = run.replace(env_kwargs={**(run.env_kwargs or {}), **env_kwargs})
     if training:
         if scenario is not None:
             raise ConfigError("make_env(training=True) builds the run's training mixture; scenario must be None "
                               "(use training=False for one scenario)")
-        seed = int(meta.get("seed", 0))
-        if multi:
-            from train.multiagent import ScenarioMixtureParallel, make_residual_parallel
-
-            members = [make_residual_parallel(spec, r, sc, training=True, seed=seed + k)
-                       for k, (sc, r) in enumerate(runner.train_mixture(run))]
-            return members[0] if len(members) == 1 else ScenarioMixtureParallel(members, seed=seed)
-        return runner.train_env_fn(spec, run, int(rank), seed, in_subprocess=False)()
-    if run.get("eval_env_kwargs") and not multi:  # as runner.Evaluator (the multi-agent one uses env_kwargs)
-        run["env_kwargs"] = {**(run.get("env_kwargs") or {}), **run["eval_env_kwargs"],
-                             **(env_kwargs or {})}
+        return target.make_training_env(spec, run, int(rank), int(meta.get("seed", 0)))
+    if run.eval_env_kwargs and target.uses_eval_env_kwargs:  # as the run's evaluator does
+        run = run.replace(env_kwargs={**(run.env_kwargs or {}), **run.eval_env_kwargs, **(env_kwargs or {})})
     if scenario is None:
-        scenario = runner.eval_plan(run)[0][0]
-    if multi:
-        from train.multiagent import make_residual_parallel
-
-        return make_residual_parallel(spec, run, scenario, training=False)
-    return runner.make_single_env(spec, scenario, run, training=False)
+        scenario = eval_plan(run)[0][0]
+    return target.make_env(spec, run, scenario, training=False)
 
 
 def obs_normalizer(run_dir: str | Path, model_file: str = "model.zip"):
@@ -124,18 +103,18 @@ def obs_normalizer(run_dir: str | Path, model_file: str = "model.zip"):
     were not normalised (no ``normalize``, or ``norm_obs: false``)."""
     import numpy as np
 
-    from train import runner
+    from train.artifacts import read_vecnormalize, vecnormalize_file
 
     run_dir = Path(run_dir)
     _, cfg = run_record(run_dir)
     norm = cfg.get("normalize")
     if not norm or (isinstance(norm, dict) and not norm.get("norm_obs", True)):
         return None
-    path = run_dir / runner.vecnormalize_file(model_file)
+    path = run_dir / vecnormalize_file(model_file)
     if not path.exists():
         raise ConfigError(f"{run_dir}: {model_file} was trained on normalised observations but {path.name} "
                           "(its statistics) is missing")
-    st = runner.read_vecnormalize(path)
+    st = read_vecnormalize(path)
     mean, var = np.asarray(st["mean"]), np.asarray(st["var"])
     eps, clip = float(st["epsilon"]), float(st["clip_obs"])
 

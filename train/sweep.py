@@ -69,15 +69,8 @@ CRASH_ONCE_ENV = "SMC_TRAIN_TEST_CRASH_ONCE"
 
 # ---------------------------------------------------------------------------- the sweep file
 def _read_yaml(path: Path) -> Any:
-    try:
-        from smc_gym.yamlio import load_yaml_file
-    except ImportError:  # pragma: no cover - older trees without the project's reader
-        import yaml
+    from smc_gym.yamlio import load_yaml_file  # the one safe reader: errors name the file
 
-        try:
-            return yaml.safe_load(path.read_text(encoding="utf-8"))
-        except yaml.YAMLError as exc:
-            raise ConfigError(f"{path}: not valid YAML: {exc}") from exc
     return load_yaml_file(path)
 
 
@@ -200,7 +193,7 @@ def load_sweep(path: str | os.PathLike, out: str | None = None) -> Sweep:
 
 def _check_trials(trials: list[Trial]) -> None:
     """Flags and hyperparameters of every trial as smc-train checks them, before any trial runs."""
-    from train.cli import parse_args
+    from train.args import parse_args
     from train.validate import check_args
 
     for t in trials:
@@ -233,7 +226,7 @@ def trial_state(t: Trial) -> str:
 def run_trial(t: Trial) -> int:
     """Run, resume or skip one trial in this process; the smc-train exit code (0: done)."""
     from train import runner
-    from train.cli import parse_args
+    from train.args import parse_args
 
     state = trial_state(t)
     if state == "done":

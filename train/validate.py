@@ -29,11 +29,30 @@ from __future__ import annotations
 
 import difflib
 import inspect
-import math
 from collections.abc import Callable, Mapping
 from typing import Any
 
 from smc_gym.errors import ConfigError
+from train.checks import (  # noqa: F401 - the value checks (re-exported)
+    _as_float,
+    _fail,
+    _is_int,
+    boolean,
+    index_list,
+    int_at_least,
+    mapping,
+    name_list,
+    nonneg,
+    nonneg_int,
+    number,
+    one_of,
+    pos,
+    pos_int,
+    seed_range,
+    train_freq,
+    unit,
+    variants,
+)
 
 # SB3 policy aliases that fit the smc_gym envs (1-D Box observations; CnnPolicy needs images,
 # MultiInputPolicy a Dict space)
@@ -63,147 +82,6 @@ POLICY_KWARGS_REFUSED = {
 }
 
 
-def _fail(key: str, value: Any, allowed: str, what: str = "") -> None:
-    where = f" ({what})" if what else ""
-    raise ConfigError(f"{key}={value!r}{where}: must be {allowed}")
-
-
-# ------------------------------------------------------------------------ value checks
-def _is_int(v: Any) -> bool:
-    """An integer, or an integral float (YAML ``!!float 2e5``), never a bool."""
-    if isinstance(v, bool):
-        return False
-    if isinstance(v, int):
-        return True
-    return isinstance(v, float) and math.isfinite(v) and v == int(v)
-
-
-def _as_float(v: Any) -> float | None:
-    """A finite number (numeric strings such as YAML 1.1's ``"3e-4"`` too), else None."""
-    if isinstance(v, bool):
-        return None
-    if isinstance(v, str):
-        try:
-            v = float(v)
-        except ValueError:
-            return None
-    if isinstance(v, (int, float)) and math.isfinite(float(v)):
-        return float(v)
-    return None
-
-
-def int_at_least(lo: int, optional: bool = False, also: tuple[int, ...] = ()) -> Callable[[str, Any, str], None]:
-    def check(key: str, v: Any, what: str = "") -> None:
-        if optional and v is None:
-            return
-        if not _is_int(v) or not (int(v) >= lo or int(v) in also):
-            alt = "".join(f" or {a}" for a in also)
-            none = " or null" if optional else ""
-            _fail(key, v, f"an integer >= {lo}{alt}{none}", what)
-
-    return check
-
-
-def number(lo: float | None = None, hi: float | None = None, lo_open: bool = True, optional: bool = False,
-           words: tuple[str, ...] = ()) -> Callable[[str, Any, str], None]:
-    """A finite number in (lo, hi] (``lo_open=False``: [lo, hi]); ``words``: strings also allowed
-    (a word ending in ``_`` is a prefix followed by a positive number, e.g. SAC's ``auto_0.1``)."""
-
-    def word_ok(v: Any) -> bool:
-        if not isinstance(v, str):
-            return False
-        for w in words:
-            if v == w:
-                return True
-            if w.endswith("_") and v.startswith(w):
-                x = _as_float(v[len(w):])
-                if x is not None and x > 0:
-                    return True
-        return False
-
-    def check(key: str, v: Any, what: str = "") -> None:
-        if (optional and v is None) or word_ok(v):
-            return
-        x = _as_float(v)
-        ok = x is not None and (lo is None or (x > lo if lo_open else x >= lo)) and (hi is None or x <= hi)
-        if not ok:
-            if lo is not None and hi is not None:
-                rng = f"a number in {'(' if lo_open else '['}{lo:g}, {hi:g}]"
-            elif lo is not None:
-                rng = f"a number {'>' if lo_open else '>='} {lo:g}"
-            else:
-                rng = "a finite number"
-            alts = "".join(f" or {w + '<number>' if w.endswith('_') else w!r}" for w in words)
-            _fail(key, v, rng + alts + (" or null" if optional else ""), what)
-
-    return check
-
-
-def boolean(key: str, v: Any, what: str = "") -> None:
-    if not isinstance(v, bool):
-        _fail(key, v, "true or false", what)
-
-
-def mapping(optional: bool = True) -> Callable[[str, Any, str], None]:
-    def check(key: str, v: Any, what: str = "") -> None:
-        if (optional and v is None) or isinstance(v, dict):
-            return
-        _fail(key, v, "a mapping (key: value)" + (" or null" if optional else ""), what)
-
-    return check
-
-
-def one_of(*choices: Any) -> Callable[[str, Any, str], None]:
-    def check(key: str, v: Any, what: str = "") -> None:
-        if not any(v == c and type(v) is type(c) for c in choices):  # True is not 1
-            _fail(key, v, f"one of {list(choices)}", what)
-
-    return check
-
-
-def seed_range(key: str, v: Any, what: str = "") -> None:
-    if not (isinstance(v, (list, tuple)) and len(v) == 2 and all(_is_int(x) for x in v) and 0 <= int(v[0]) < int(v[1])):
-        _fail(key, v, "[low, high) integers with 0 <= low < high", what)
-
-
-def name_list(key: str, v: Any, what: str = "") -> None:
-    if v is None:
-        return
-    if not (isinstance(v, list) and v and all(isinstance(s, str) and s for s in v)):
-        _fail(key, v, "a non-empty list of scenario names or null", what)
-
-
-def index_list(optional: bool = True) -> Callable[[str, Any, str], None]:
-    def check(key: str, v: Any, what: str = "") -> None:
-        if optional and v is None:
-            return
-        if not (isinstance(v, list) and v and all(isinstance(i, int) and not isinstance(i, bool) for i in v)):
-            _fail(key, v, "a non-empty list of integer indices" + (" or null" if optional else ""), what)
-
-    return check
-
-
-def variants(key: str, v: Any, what: str = "") -> None:
-    if v is None:
-        return
-    if not (isinstance(v, list) and v and all(x is None or isinstance(x, dict) for x in v)):
-        _fail(key, v, "a non-empty list of env-kwarg mappings or null", what)
-
-
-def train_freq(key: str, v: Any, what: str = "") -> None:
-    if _is_int(v) and int(v) >= 1:
-        return
-    if (isinstance(v, (list, tuple)) and len(v) == 2 and _is_int(v[0]) and int(v[0]) >= 1
-            and v[1] in ("step", "episode")):
-        return
-    _fail(key, v, "an integer >= 1 or [n, 'step' | 'episode'] with n >= 1", what)
-
-
-pos_int = int_at_least(1)
-nonneg_int = int_at_least(0)
-pos = number(0.0)
-nonneg = number(0.0, lo_open=False)
-unit = number(0.0, 1.0)
 
 # Algorithm keywords (PPO/SAC/TD3 constructors) with a type/range check; the others of a
 # constructor are accepted as they are.
@@ -244,7 +122,7 @@ ENT_COEF = {"ppo": nonneg, "sac": number(0.0, words=("auto", "auto_"))}
 
 
 def _selectable(key: str, v: Any, what: str = "") -> None:
-    from train.runner import SELECT_BY
+    from train.evaluation import SELECT_BY
 
     one_of(*SELECT_BY)(key, v, what)
 
@@ -332,7 +210,7 @@ def algo_keywords(algo: str) -> set[str]:
 
 def env_ids() -> list[str]:
     import smc_gym
-    from train.runner import MULTIAGENT_IDS
+    from train.targets import MULTIAGENT_IDS
 
     return sorted(smc_gym.RESIDUAL_ENVS) + sorted(smc_gym.ENVS) + list(MULTIAGENT_IDS)
 
@@ -366,7 +244,7 @@ def check_base(base: str | None, spec: Mapping[str, Any]) -> None:
     if base is None:
         return
     from agents import list_policies
-    from train.runner import plant_of
+    from train.targets import plant_of
 
     plant = plant_of(spec["env_id"])
     names = list_policies(plant) if plant else list_policies()
@@ -431,7 +309,7 @@ def check_config(cfg: Mapping[str, Any], algo: str, spec: Mapping[str, Any] | No
 def _check_policy_kwargs(pk: Any, policy_cls: type, algo: str) -> None:
     if not pk:
         return
-    from train.runner import ACTIVATIONS
+    from train.model import ACTIVATIONS
 
     params = set(inspect.signature(policy_cls.__init__).parameters) - {"self"}
     for k in pk:
@@ -496,11 +374,14 @@ def _build(fn: Callable[..., Any], fn_args: tuple, what: str) -> Any:
 def check_envs(spec: Mapping[str, Any], cfg: Mapping[str, Any]) -> None:
     """Build (and close) every env the run will use: each training-mixture member and each
     evaluation env, so a bad env kwarg, scenario, base or ``obs_indices`` fails now."""
-    from train import runner
     from train.config import split_config
+    from train.envs import train_mixture
+    from train.evaluation import eval_plan
+    from train.run_config import RunConfig
+    from train.targets import plant_of, target_of
 
-    run, _ = split_config(dict(cfg))
-    plant = runner.plant_of(spec["env_id"])
+    run = RunConfig.of(split_config(dict(cfg))[0])
+    plant = plant_of(spec["env_id"])
     try:
         from smc_gym.scenarios import list_scenarios
 
@@ -508,33 +389,29 @@ def check_envs(spec: Mapping[str, Any], cfg: Mapping[str, Any]) -> None:
     except Exception:  # noqa: BLE001 - no scenario data for this plant: the env build decides
         known = None
     for key in ("train_scenarios", "eval_scenarios"):
-        for s in run.get(key) or []:
+        for s in getattr(run, key) or []:
             if known is not None and s not in known:
                 raise ConfigError(f"{key}: unknown scenario {s!r} for plant {plant!r}; allowed: {sorted(known)}")
-    erun = dict(run)
-    if run.get("eval_env_kwargs") and spec["kind"] != "multiagent":  # as the evaluators do
-        erun["env_kwargs"] = {**(run.get("env_kwargs") or {}), **run["eval_env_kwargs"]}
-    eval_scen = list(dict.fromkeys(sc for sc, _ in runner.eval_plan(run)))
-    if spec["kind"] == "multiagent":
-        from train.multiagent import make_residual_parallel
+    target = target_of(spec)
+    erun = run
+    if run.eval_env_kwargs and target.uses_eval_env_kwargs:  # as the evaluators do
+        erun = run.replace(env_kwargs={**(run.env_kwargs or {}), **run.eval_env_kwargs})
+    eval_scen = list(dict.fromkeys(sc for sc, _ in eval_plan(run)))
 
-        def make(sc, r, training):
-            return make_residual_parallel(dict(spec), r, sc, training=training)
-    else:
-        def make(sc, r, training):
-            return runner.make_single_env(dict(spec), sc, r, training=training)
+    def make(sc, r, training):
+        return target.make_env(dict(spec), r, sc, training)
     built = []
     try:
         obs_dim = None
-        for sc, r in runner.train_mixture(run):
-            env = _build(make, (sc, r, True), f"training env (scenario {sc!r}, env_kwargs {r.get('env_kwargs')})")
+        for sc, r in train_mixture(run):
+            env = _build(make, (sc, r, True), f"training env (scenario {sc!r}, env_kwargs {r.env_kwargs})")
             built.append(env)
-            if obs_dim is None and spec["kind"] != "multiagent":
+            if obs_dim is None and target.single_env:
                 obs_dim = int(env.observation_space.shape[0])
         for sc in eval_scen:
             built.append(_build(make, (sc, erun, False),
-                                f"evaluation env (scenario {sc!r}, env_kwargs+eval_env_kwargs {erun.get('env_kwargs')})"))
-        ws = run.get("warm_start")
+                                f"evaluation env (scenario {sc!r}, env_kwargs+eval_env_kwargs {erun.env_kwargs})"))
+        ws = run.warm_start
         if ws and obs_dim is not None:
             for k in ("y", "r", "yd", "rd"):
                 for i in ws.get(k) or []:

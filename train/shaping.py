@@ -1,0 +1,178 @@
+"""Training-only env wrappers of ``smc-train``: the episode-seed range, the scenario mixture,
+the observation selection and the reward-shaping terms (chatter, absolute error, action,
+termination). Evaluation never wraps with the shaping terms (``training=False``)."""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+from smc_gym.errors import ConfigError
+
+
+class SeedRange(gym.Wrapper):
+    """Reset every episode with a seed drawn from ``range(low, high)`` (the training seeds).
+
+    A seed given to ``reset`` (SB3 seeds the first reset of a vec env) re-seeds the seed
+    generator; the generator state is exposed for checkpoints (``get_seed_state``).
+    """
+
+    def __init__(self, env: gym.Env, low: int, high: int, seed: int | None = None) -> None:
+        super().__init__(env)
+        if not 0 <= low < high:
+            raise ConfigError(f"train_seed_range must be [low, high) with 0 <= low < high, got [{low}, {high})")
+        self.low, self.high = int(low), int(high)
+        self._seed_rng = np.random.default_rng(seed)
+        self.last_seed: int | None = None
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        if seed is not None:
+            self._seed_rng = np.random.default_rng(seed)
+        s = int(self._seed_rng.integers(self.low, self.high))
+        self.last_seed = s
+        obs, info = self.env.reset(seed=s, options=options)
+        info["episode_seed"] = s
+        return obs, info
+
+    def get_seed_state(self) -> dict:
+        return self._seed_rng.bit_generator.state
+
+    def set_seed_state(self, state: dict) -> None:
+        self._seed_rng.bit_generator.state = state
+
+
+class ScenarioMixture(gym.Env):
+    """Several envs (same spaces, different scenarios); each episode runs one, drawn from its seed."""
+
+    def __init__(self, envs: list[gym.Env]) -> None:
+        self.envs = envs
+        self.observation_space = envs[0].observation_space
+        self.action_space = envs[0].action_space
+        for e in envs[1:]:
+            if e.observation_space != self.observation_space or e.action_space != self.action_space:
+                raise ConfigError("ScenarioMixture: all scenarios must have the same spaces")
+        self.metadata = envs[0].metadata
+        self._cur = envs[0]
+        self.index = 0
+
+    @property
+    def unwrapped(self):  # the current scenario's base env (dt, nominal, plant)
+        return self._cur.unwrapped
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        if seed is not None:
+            self.index = int(np.random.default_rng([int(seed), 7]).integers(len(self.envs)))
+        else:
+            self.index = int(self.np_random.integers(len(self.envs)))
+        self._cur = self.envs[self.index]
+        obs, info = self._cur.reset(seed=seed, options=options)
+        info["scenario_index"] = self.index
+        return obs, info
+
+    def step(self, action):
+        return self._cur.step(action)
+
+    def close(self) -> None:
+        for e in self.envs:
+            e.close()
+
+
+class ChatterPenalty(gym.Wrapper):
+    """Training reward minus ``coef * sum_i |u_k - u_(k-1)|_i / u_high_i`` (the applied control
+    of ``info["control"]``; with an agent period > 1 the controls compared are the last ones of
+    successive agent steps)."""
+
+    def __init__(self, env: gym.Env, coef: float) -> None:
+        super().__init__(env)
+        self.coef = float(coef)
+        high = np.asarray(env.unwrapped.action_space.high, dtype=np.float64)
+        self._high = np.where(np.isfinite(high) & (high > 0), high, 1.0)
+        self._u_prev: np.ndarray | None = None
+
+    def reset(self, **kw):
+        obs, info = self.env.reset(**kw)
+        self._u_prev = None
+        return obs, info
+
+    def step(self, action):
+        obs, r, term, trunc, info = self.env.step(action)
+        u = np.asarray(info.get("control", 0.0), dtype=np.float64)
+        if self._u_prev is not None:
+            r = float(r) - self.coef * float(np.sum(np.abs(u - self._u_prev) / self._high))
+        self._u_prev = u
+        return obs, r, term, trunc, info
+
+
+class ObsSelect(gym.ObservationWrapper):
+    """Keep only the observation entries ``indices`` (e.g. drop the cart position, which runs
+    away unboundedly and does not enter the pole's dynamics)."""
+
+    def __init__(self, env: gym.Env, indices: list[int]) -> None:
+        super().__init__(env)
+        self.indices = np.asarray(indices, dtype=np.int64)
+        n = env.observation_space.shape[0]
+        if self.indices.size == 0 or self.indices.min() < -n or self.indices.max() >= n:
+            raise ConfigError(f"obs_indices {indices!r} out of range for an observation of size {n}")
+        box = env.observation_space
+        self.observation_space = gym.spaces.Box(box.low[self.indices], box.high[self.indices], dtype=box.dtype)
+
+    def observation(self, obs):
+        return np.asarray(obs)[self.indices]
+
+
+class AbsErrorPenalty(gym.Wrapper):
+    """Training reward minus ``coef * (t_(k+1) - t_k) * sum_i |e_i| / e_scale`` on the tracked
+    states (``position_index``): aligns the training reward with the IAE metric."""
+
+    def __init__(self, env: gym.Env, coef: float, e_scale: float) -> None:
+        super().__init__(env)
+        self.coef, self.e_scale = float(coef), float(e_scale)
+        self._pos = list(getattr(env.unwrapped, "position_index", ()) or ())
+        self._t = 0.0
+
+    def reset(self, **kw):
+        obs, info = self.env.reset(**kw)
+        self._t = float(info.get("t", 0.0))
+        return obs, info
+
+    def step(self, action):
+        obs, r, term, trunc, info = self.env.step(action)
+        if self._pos:
+            e = np.asarray(info["state"])[self._pos] - np.asarray(info["reference"]).reshape(-1)[: len(self._pos)]
+            r = float(r) - self.coef * (float(info["t"]) - self._t) * float(np.sum(np.abs(e))) / self.e_scale
+        self._t = float(info["t"])
+        return obs, r, term, trunc, info
+
+
+class ActionPenalty(gym.Wrapper):
+    """Training reward minus ``coef * dt_agent * mean(a^2)`` of the agent's own action in
+    [-1, 1]: for a residual, a pull towards zero (the base alone) wherever the correction
+    does not pay, e.g. in the steady state the SMC already handles."""
+
+    def __init__(self, env: gym.Env, coef: float) -> None:
+        super().__init__(env)
+        self.coef = float(coef)
+        base = env.unwrapped
+        self._dt = float(getattr(base, "dt", 1.0)) * int(getattr(env, "agent_period", 1) or 1)
+
+    def step(self, action):
+        obs, r, term, trunc, info = self.env.step(action)
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        return obs, float(r) - self.coef * self._dt * float(np.mean(a * a)), term, trunc, info
+
+
+class TerminationPenalty(gym.Wrapper):
+    """Training reward minus ``penalty`` when an episode terminates (fallen, diverged): with
+    negative per-step rewards, ending the episode early would otherwise pay."""
+
+    def __init__(self, env: gym.Env, penalty: float) -> None:
+        super().__init__(env)
+        self.penalty = float(penalty)
+
+    def step(self, action):
+        obs, r, term, trunc, info = self.env.step(action)
+        if term:
+            r = float(r) - self.penalty
+        return obs, r, term, trunc, info
+
