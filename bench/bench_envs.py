@@ -162,7 +162,8 @@ def peer_vector(n_envs: int, seconds: float, repeats: int) -> float:
 
 
 PEER_SIZES = (256, 1024, 4096)
-# Peer figures of ../shared/ANCHORS.md (the issue's reference machine class, quiet, medians)
+# Peer figures of the issue's reference machine class (quiet, medians; see
+# docs/performance.md#against-the-projects-speed-targets)
 ANCHOR_SINGLE = 162_000.0  # CartPole-v1 through gym.make, steps/s
 ANCHOR_VECTOR = {256: 5.8e6, 4096: 24e6}  # CartPoleVectorEnv env-steps/s
 # Issue #8 targets: single env + baseline as a ratio to CartPole-v1; batched N = 1024 + baseline

@@ -1,8 +1,8 @@
 """The leaderboard protocol: what is evaluated, on which scenarios and seeds, and how it is scored.
 
 Per environment (:class:`EnvProtocol`): the primary metric (lower is better) and its exact
-definition, the ``paper`` suite (the spec's paper scenarios) and the ``heldout`` suite
-(randomised evaluation scenarios), the default episode counts, the horizon of ``--quick``
+definition, the ``paper`` suite (the paper scenarios, docs/envs.md#scenarios) and the ``heldout``
+suite (randomised evaluation scenarios), the default episode counts, the horizon of ``--quick``
 and a suite version string carried by every result row.
 
 Episodes and seeds
@@ -52,8 +52,10 @@ class EnvProtocol:
     Error signal: ``e = (tracked states - reference) * error_scale`` (the env's
     ``position_index`` states against ``info["reference"]``), or, for the USV, the followers'
     generalized formation errors z_i (``info["formation_error"]``). Samples follow the env's
-    spec: ``"post"`` = the states after each step, t_1..t_K (cart-pole spec 7), ``"pre"`` =
-    the states at the start of each step, t_0..t_(K-1) (QTR, hover, USV specs 7).
+    plant page: ``"post"`` = the states after each step, t_1..t_K
+    (docs/cartpole.md#metrics-and-sampling), ``"pre"`` = the states at the start of each step,
+    t_0..t_(K-1) (docs/qtr.md#metrics-and-logs, docs/hover.md#metrics-and-logs,
+    docs/usv.md#metrics-and-sampling).
     """
 
     env_id: str
@@ -97,7 +99,8 @@ class EnvProtocol:
 
 
 # the error signal the QTR and the hover protocols share: three Euler angles, scored in deg at
-# t_0..t_(K-1) (their specs 7), the steady state over the second half of the episode
+# t_0..t_(K-1) (docs/qtr.md#metrics-and-logs, docs/hover.md#metrics-and-logs), the steady state over
+# the second half of the episode
 _ANGLES_DEG = dict(error_scale=DEG, error_unit="deg", sample="pre", ss_from=0.5)
 
 PROTOCOLS: dict[str, EnvProtocol] = {
@@ -177,7 +180,7 @@ PROTOCOLS: dict[str, EnvProtocol] = {
             primary="iae",
             primary_definition=(
                 "IAE_z = sum_i dt * sum_(k=0..K-1) ||z_i(t_k)||_1 over the followers i, z_i the "
-                "generalized formation error (m and rad, summed as in spec 7) (m s)"
+                "generalized formation error (m and rad, summed as in docs/usv.md#leaderboard-metrics) (m s)"
             ),
             primary_unit="m s",
             paper=("usv_paper_ex1", "usv_paper_ex1_pos", "usv_paper_ex1_alt4"),

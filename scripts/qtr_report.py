@@ -1,4 +1,4 @@
-"""Print the QTR reproduction metrics and the known gaps of spec qtr_attitude.md section 7.
+"""Print the QTR reproduction metrics and the known gaps of docs/qtr.md#claims-and-tests.
 
 Not gated by tests: it reruns the four reference cases (qtr_step / qtr_step_paper_scale x
 scheme 1 / scheme 2, seed 0, 20 s each, ~10 s in all) and prints per channel (roll / pitch /
@@ -22,9 +22,9 @@ XD = np.array([3.0, 5.0, 2.0])  # deg
 
 
 def log_episode(scenario: str, scheme: str, seed: int = 0, env_kw=None, pol_kw=None) -> dict:
-    """One episode logged as spec 7 says: per step k, the true state x(t_k), u_k as applied,
-    sigma_hat after the ESO update of step k, s_k and sigma_true at (t_k, x(t_k), u_k).
-    Arrays ``X, U, SH, ST, S`` (one row per step), ``t`` (t_k), ``dt`` and ``terminated``
+    """One episode logged as docs/qtr.md#claims-and-tests says: per step k, the true state x(t_k),
+    u_k as applied, sigma_hat after the ESO update of step k, s_k and sigma_true at (t_k, x(t_k),
+    u_k). Arrays ``X, U, SH, ST, S`` (one row per step), ``t`` (t_k), ``dt`` and ``terminated``
     (tests/test_qtr_claims.py scores the same log)."""
     env = gym.make("smc_gym/QTRAttitude-v0", scenario=scenario, **(env_kw or {}))
     pol = agents.make_policy(scheme, env, **(pol_kw or {}))
@@ -82,7 +82,7 @@ def main() -> None:
         tv = res[sc, "qtr/lfntsm_eso"]["TV(u) (N m)"] / res[sc, "qtr/fntsm_eso"]["TV(u) (N m)"]
         print(f"TV(u) ratio S1/S2 on {sc}: " + " / ".join(f"{v:.4f}" for v in tv))
     print(
-        "Known gaps (spec 7): with Delta M in N m scheme 1 overshoots and has the larger late error;\n"
+        "Known gaps (docs/qtr.md#known-reproduction-gaps): with Delta M in N m scheme 1 overshoots and has the larger late error;\n"
         "scheme 2's s reaches 10 % of |s(0)| sooner (opposite to C3); C5 is not observable\n"
         "(ln(1 + |lambda|) ~ |lambda| at 3-5 deg); only C4 (smooth u, ~170x lower TV) is robust."
     )

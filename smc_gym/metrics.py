@@ -77,7 +77,7 @@ def overshoot(y, target, y0=None):
 
     ``max(0, max_k (y_k - target) sign(target - y0)) / |target - y0| * 100`` with ``y0`` the
     initial value (``y[0]`` by default). From y0 = 0 this is the usual
-    ``max(0, max(y / target) - 1) * 100`` (QTR spec section 7); unlike that form it also
+    ``max(0, max(y / target) - 1) * 100`` (docs/qtr.md#metrics-and-logs); unlike that form it also
     measures regulation to 0 from a non-zero start (how far the response crosses zero).
     """
     y = _a(y)

@@ -1,4 +1,4 @@
-"""Claims C1-C7 of seed 004 (spec cartpole.md section 7) on smc_gym/CartPole-v0.
+"""Claims C1-C7 of seed 004 (docs/cartpole.md#claims-and-tests) on smc_gym/CartPole-v0.
 
 Samples: after each step k = 0..999 the state at t_(k+1); e = theta - theta_d(t_(k+1)).
 Reference run of the spec (and of this implementation, seed 0):
@@ -17,15 +17,16 @@ from smc_gym.rollout import rollout
 
 CASES = ("cartpole_paper_case1", "cartpole_paper_case2")
 CTRLS = ("cartpole/tsmc", "cartpole/gftsmc", "cartpole/ftsmc_sta")
-N_STEPS = 1000  # 10 s at dt = 0.01 s (spec 5)
-U_MAX = 50.0  # actuator limit (N), spec 4 [C]
+N_STEPS = 1000  # 10 s at dt = 0.01 s (docs/cartpole.md#scenarios)
+U_MAX = 50.0  # actuator limit (N), docs/cartpole.md#actuator-limit-and-termination, chosen
 # Physical bounds for "the simulation stays sane" (C3, C6). The env ends an episode when
 # |theta| >= pi/2 or a state turns non-finite, so "no NaN" can never fail on a finished
 # episode; these can. Measured (seed 0, all three controllers, both cases):
 # max |e| = 0.200 rad (the initial error itself, no overshoot); max |edot| = 0.34 rad/s in
 # case 1 and 1.00 rad/s in case 2 (at t = 0 only: the pole starts at rest, thetadot_d(0) = 1);
-# max |u| 6.45 / 26.6 N (TSMC; spec 4: "peaks <= 6.5 N (case 1) and <= 29.5 N (case 2)").
-# The cart is not bounded: it runs away by design (spec 4: x_c(10 s) = -29 to -167 m).
+# max |u| 6.45 / 26.6 N (TSMC; docs/cartpole.md#disturbances-and-uncertainty: "peaks <= 6.5 N (case
+# 1) and <= 29.5 N (case 2)"). The cart is not bounded: it runs away by design
+# (docs/cartpole.md#disturbances-and-uncertainty: x_c(10 s) = -29 to -167 m).
 E_MAX = 0.25  # rad: the initial error (0.2 rad) plus margin
 EDOT_MAX = 1.5  # rad/s: the initial edot of case 2 (1.0) plus margin
 
@@ -117,7 +118,8 @@ def test_c4_smoother_error_rate(runs, case):
     assert sta <= 0.3 * other, (sta, other)
 
 
-# spec 7, C5 row: max|u| and RMS(u) (N), case 1 / case 2, of the reference run
+# C5 in docs/cartpole.md#claim-table row: max|u| and RMS(u) (N), case 1 / case 2, of the reference
+# run
 C5_REFERENCE = {
     "cartpole/ftsmc_sta": ((2.8, 0.85), (18.3, 10.9)),
     "cartpole/gftsmc": ((3.5, 1.00), (19.8, 10.9)),
@@ -130,7 +132,8 @@ def test_c5_control_magnitude_reported(runs):
 
     The reported numbers are checked against the spec's reference run (measured here, seed 0:
     max|u| STA 2.81 / 18.31, GFTSMC 3.46 / 19.75, TSMC 6.45 / 26.59 N; RMS(u) 0.854 / 10.94,
-    0.999 / 10.87, 4.32 / 12.46 N), within 5 % (TSMC chatters: ~1 % floating-point spread, spec 7).
+    0.999 / 10.87, 4.32 / 12.46 N), within 5 % (TSMC chatters: ~1 % floating-point spread,
+    docs/cartpole.md#claims-and-tests).
     """
     for i, case in enumerate(CASES):
         for name in CTRLS:
@@ -145,7 +148,8 @@ def test_c5_control_magnitude_reported(runs):
 
 @pytest.mark.parametrize("name", ("cartpole/tsmc", "cartpole/gftsmc"))
 def test_c6_singularity_guard_zero_start(name):
-    """Spec 7 C6: "finish with finite values" (reference max|u| TSMC 5.2 N, GFTSMC 1.0 N).
+    """C6 in docs/cartpole.md#claim-table: "finish with finite values" (reference max|u| TSMC 5.2 N,
+    GFTSMC 1.0 N).
 
     The env turns a non-finite action into a ValueError and a non-finite state into a
     terminated, diverged episode, so finishing 1000 steps untruncated is the "finite" part;

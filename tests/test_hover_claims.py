@@ -1,10 +1,10 @@
-"""Reproduction tests of the paper's claims (spec quanser_hover.md section 7, H1-H5) and the
+"""Reproduction tests of the paper's claims (H1-H5 in docs/hover.md#acceptance-tests) and the
 robustness events of the long scenarios.
 
 Every (scenario, controller) pair is simulated once (module-scoped fixture) with the default
 configuration (dt = 1 ms, encoder quantization, filtered rates, Box clip, +-24 V). Logs follow
-spec 7: row k = t_k, the true state at t_k (before the plant update), Theta_d(t_k), the
-applied voltages V_k, and info["disturbance"] at t_k. Errors in degrees.
+docs/hover.md#claims-and-tests: row k = t_k, the true state at t_k (before the plant update),
+Theta_d(t_k), the applied voltages V_k, and info["disturbance"] at t_k. Errors in degrees.
 
 Measured on this implementation (deterministic), for the record:
   hover_track MQE (deg^2) MSTW 0.000745/0.000764/0.000168, STW 0.00498/0.00588/0.000993;
@@ -137,7 +137,8 @@ def test_h5_mass_and_pushes(runs, ctrl):
 
 
 def test_mass_step_is_felt_in_pitch(runs):
-    """Report-only numbers of spec 7 as a loose check: the mass step is a pitch event of several deg."""
+    """Report-only numbers of docs/hover.md#claims-and-tests as a loose check: the mass step is a
+    pitch event of several deg."""
     for ctrl in CTRL:
         d = runs["hover_mass_manual", ctrl]
         before, after = maxabs(d, 10.0, 15.0), maxabs(d, 15.0, 22.0)
@@ -166,7 +167,7 @@ def test_mass_and_pushes_only_in_mass_manual(runs, ctrl):
     mass = np.any(dist[:, 3:] != 0.0, axis=1)
     assert not mass[:15000].any() and mass[15000:].all()
     push = np.any(dist[:, :3] != 0.0, axis=1)
-    t0s = np.arange(31.0, 44.0, 2.0)  # spec 4.4: pulses on [t0, t0 + 1) s
+    t0s = np.arange(31.0, 44.0, 2.0)  # docs/hover.md#manual-pushes: pulses on [t0, t0 + 1) s
     active = np.any([(t >= a - 1e-9) & (t < a + 1.0 - 1e-9) for a in t0s], axis=0)
     assert not push[~active].any()
     assert push[active & (np.abs(np.sin(np.pi * (t - 31.0))) > 1e-6)].all()

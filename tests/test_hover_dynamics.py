@@ -1,4 +1,5 @@
-"""Formula tests of the Quanser 3-DOF Hover model and baselines (spec quanser_hover.md 3, 6, H6)."""
+"""Formula tests of the Quanser 3-DOF Hover model and baselines (docs/hover.md#dynamics,
+docs/hover.md#controllers, H6 in docs/hover.md#acceptance-tests)."""
 
 from __future__ import annotations
 
@@ -15,7 +16,7 @@ from smc_gym.dynamics import hover as hv
 from smc_gym.dynamics.integrators import rk4
 
 J = (0.0552, 0.0552, 0.1104)
-X_TV = (0.1, -0.05, 0.2, 0.05, 0.1, -0.02)  # spec 3.2 test state
+X_TV = (0.1, -0.05, 0.2, 0.05, 0.1, -0.02)  # docs/hover.md#mass-matrix-entries test state
 
 
 def close(a, b, rel=1e-6, abs_zero=1e-12):
@@ -151,7 +152,8 @@ def test_pulse_torque_half_sines():
     close(g(2.0), [0.0, 0.0, 0.0])
 
 
-# ------------------------------------------------------------------ controller test vectors (spec 6)
+# ------------------------------------------------------------------ controller test vectors
+# (docs/hover.md#controllers)
 @pytest.mark.parametrize(
     "name, gamma, integ",
     [
@@ -178,7 +180,8 @@ def test_psi_nom_test_vector():
 
 
 def test_gain_condition_eq14():
-    """Eq. 14 as printed: satisfied for sigma1 = 0.8, violated on roll/pitch for sigma1 = 0.5 (spec 8.7)."""
+    """Eq. 14 as printed: satisfied for sigma1 = 0.8, violated on roll/pitch for sigma1 = 0.5
+    (docs/hover.md#open-questions)."""
     k1, k2 = np.array([6.0, 5.0, 7.0]), np.array([4.0, 4.2, 5.0])
     bound = lambda s1: 1.5**2 * (k1**2 + 4) / (s1 * k1**2)  # noqa: E731
     np.testing.assert_allclose(bound(0.8), [3.125, 3.2625, 3.0421], atol=1e-3)

@@ -1,8 +1,8 @@
-"""Paper claims of seed 000 as acceptance tests T1-T6 (spec qtr_attitude.md section 7).
+"""Paper claims of seed 000 as acceptance tests T1-T6 (docs/qtr.md#claims-and-tests).
 
 Each (scenario, scheme) pair is simulated once (20 s = 20 000 steps, ~2 s) and shared. Logs
-follow spec 7: per step k, the true state at t_k, u_k as applied, sigma_hat after the ESO
-update of step k, s_k, and sigma_true at (t_k, x(t_k), u_k). Seed 0.
+follow docs/qtr.md#claims-and-tests: per step k, the true state at t_k, u_k as applied, sigma_hat
+after the ESO update of step k, s_k, and sigma_true at (t_k, x(t_k), u_k). Seed 0.
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ XD_DEG = np.array([3.0, 5.0, 2.0])
 
 
 def simulate(scenario: str, scheme: str, seed: int = 0, env_kw=None, pol_kw=None) -> dict:
-    g = load_script("qtr_report").log_episode(scenario, scheme, seed, env_kw, pol_kw)  # the spec 7 log
+    g = load_script("qtr_report").log_episode(scenario, scheme, seed, env_kw, pol_kw)  # the docs/qtr.md#claims-and-tests log
     X, U, SH, ST, S, t, term = (g[k] for k in ("X", "U", "SH", "ST", "S", "t", "terminated"))
     ang = np.degrees(X[:, [0, 2, 4]])
     err = ang - XD_DEG
@@ -109,13 +109,14 @@ def test_T5_paper_literal_crawls(run):
     assert r["finite"] and not r["terminated"] and r["n"] == 20000
     # measured: 0.767 / 0.860 / 0.962 (spec reference 0.77 / 0.86 / 0.96)
     assert np.all(r["remaining"] >= 0.5), f"remaining fraction {_fmt(r['remaining'])}"
-    # the printed g33 makes the yaw command saturate the 50 N m clip (spec 4.4)
+    # the printed g33 makes the yaw command saturate the 50 N m clip (docs/qtr.md#actuator)
     assert r["peak_u"][2] == pytest.approx(50.0)
 
 
 # --------------------------------------------------------- known gaps (documented, C3/C5)
 def test_known_gap_scheme2_reaches_sooner(run):
-    """Spec 7 'known gaps': opposite to C3, scheme 2's s falls below 10 % of |s(0)| sooner."""
+    """docs/qtr.md#known-reproduction-gaps 'known gaps': opposite to C3, scheme 2's s falls below 10
+    % of |s(0)| sooner."""
     def t10(r):
         s = np.abs(r["s"])
         return np.array([r["t"][np.argmax(s[:, c] < 0.1 * s[0, c])] for c in range(3)])
@@ -169,7 +170,8 @@ def test_T6_sdot_finite_difference(beta, lam0, lamd0, lamdd):
 
 
 def test_T6_scheme2_surface_derivative():
-    """Scheme 2: the equivalent term cancels the lambdadot part of sdot (spec 6.3)."""
+    """Scheme 2: the equivalent term cancels the lambdadot part of sdot
+    (docs/qtr.md#fntsm-scheme-2)."""
     g = FNTSMESOGains()
     lam0, lamd0 = -0.05, 0.02  # lamdd = 0
     hstep = 1e-6

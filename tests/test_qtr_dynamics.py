@@ -1,4 +1,5 @@
-"""QTR attitude model: rigid-body identity, the spec's test vectors (3.3), printed form, Delta M."""
+"""QTR attitude model: rigid-body identity, the test vectors of docs/qtr.md#nominal-parameters,
+printed form, Delta M."""
 
 from __future__ import annotations
 
@@ -56,7 +57,8 @@ def test_vectors_3_3():
 
 
 def test_printed_form_as_printed():
-    """Spec 3.2: printed f1, f2, f3, g33 = Ixz/Gamma; f2 equals the rigid-body f2."""
+    """docs/qtr.md#printed-form: printed f1, f2, f3, g33 = Ixz/Gamma; f2 equals the rigid-body
+    f2."""
     P = qd.QTRParams(form="printed")
     Ixx, Iyy, Izz, Ixz, G = P.Ixx, P.Iyy, P.Izz, P.Ixz, P.Gamma
     x2, x4, x6 = 0.1, -0.2, 0.3
@@ -68,7 +70,8 @@ def test_printed_form_as_printed():
     assert f[1] == pytest.approx(qd.f_terms(x2, x4, x6, NOM.model)[1], rel=1e-12)
     m = P.model
     assert (m.g11, m.g13, m.g22, m.g31, m.g33) == pytest.approx((Izz / G, Ixz / G, 1 / Iyy, Ixz / G, Ixz / G))
-    # spec 3.2 / 4.4: printed yaw gain of g^-1 is Gamma Izz / (Ixz (Izz - Ixz)) ~ 429 kg m^2
+    # docs/qtr.md#printed-form, docs/qtr.md#actuator: printed yaw gain of g^-1 is Gamma Izz / (Ixz
+    # (Izz - Ixz)) ~ 429 kg m^2
     assert m.ginv[4] == pytest.approx(G * Izz / (Ixz * (Izz - Ixz)), rel=1e-12)
     assert 428 < m.ginv[4] < 430
     assert np.linalg.cond([[m.g11, 0, m.g13], [0, m.g22, 0], [m.g31, 0, m.g33]]) == pytest.approx(132, rel=0.01)

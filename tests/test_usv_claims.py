@@ -1,13 +1,13 @@
-"""The paper's claims (spec usv_formation.md section 7, U1-U7) as reproduction tests.
+"""The paper's claims (U1-U7 in docs/usv.md#claim-table) as reproduction tests.
 
-Metrics as in spec 7: samples k = 0..2999 at t_k = k dt, z and tau_k taken at step k from
-the state before the plant step; t_set = the first sample after the last one with
+Metrics as in docs/usv.md#metrics-and-sampling: samples k = 0..2999 at t_k = k dt, z and tau_k taken
+at step k from the state before the plant step; t_set = the first sample after the last one with
 ||z||_inf > 0.1; CI_c = (1/T) sum_(k>=1) |tau_c,k - tau_c,k-1|; RMS and formation errors over
 t_k >= 20 s. Every scenario episode is simulated once per module (module-scoped cache;
 the perturbed and broken-controller runs are not cached).
-Reference values (spec 7; this implementation reproduces them to the digits shown):
-ASOF t_set 4.91 / 5.09 s, ASON 6.78 / 6.53 s, [39] yaw 14.17 / 19.69 s, worst CI ratios 0.063
-(sway) and 0.49 (yaw), max step 122 N vs 2131 N.
+Reference values (docs/usv.md#claims-and-tests; this implementation reproduces them to the digits
+shown): ASOF t_set 4.91 / 5.09 s, ASON 6.78 / 6.53 s, [39] yaw 14.17 / 19.69 s, worst CI ratios
+0.063 (sway) and 0.49 (yaw), max step 122 N vs 2131 N.
 U7 is checked on the controller's own command before saturation (:class:`CommandProbe`) and
 on physical bounds, over 30 and 60 s; its steady-state part over 60 s is restated as what the
 model supports under floating-point rounding (comment before test_U7_steady_60s). Every U7
@@ -44,8 +44,8 @@ _CACHE: dict = {}
 class CommandProbe:
     """One ASOFNTSMC / ASONTSMC follower, wrapped to record its command *before* saturation.
 
-    The law saturates twice (spec 6.1, steps 1 and 4): the applied tau_k = clip(R^T taubar_k)
-    and the anti-windup taubar_(k+1) <- R clip(R^T taubar_(k+1)); the env clips once more.
+    The law saturates twice (docs/usv.md#asofntsmc, steps 1 and 4): the applied tau_k = clip(R^T
+    taubar_k) and the anti-windup taubar_(k+1) <- R clip(R^T taubar_(k+1)); the env clips once more.
     What the env records (``controls``) and even what ``act()`` returns are clipped, so a
     "|tau| within limits" check on them cannot fail. Per step this records, from the state and
     the observation the controller is about to use (nothing it does is changed):
@@ -233,25 +233,27 @@ def test_U6_39_reaches_pattern_but_slowly():
 # Measured over the six 60 s runs (3 variants x ASOF / ASON, seed 0): |u|, |v| <= 4.05 m/s,
 # |r| <= 2.80 rad/s (the leader: 3 m/s, -1 rad/s); ||z_i||_inf <= 5.75 over the whole run and
 # <= 0.026 over [20, 60] s; the controller's command before any clip peaks at 1160 N (surge),
-# 1114 N (sway), 503 N m (yaw) (spec 4: limits inactive, "peaks <= 1.9 kN and <= 0.55 kN m";
-# spec 6.1 step 4: the anti-windup never triggers, "peaks <= 1.2 kN"); bh0 mostly at its cap.
+# 1114 N (sway), 503 N m (yaw) (docs/usv.md#disturbances-and-uncertainty: limits inactive, "peaks <=
+# 1.9 kN and <= 0.55 kN m"; docs/usv.md#asofntsmc step 4: the anti-windup never triggers, "peaks <=
+# 1.2 kN"); bh0 mostly at its cap.
 SPEED_MAX = 8.0  # m/s, |u| and |v|: 2x the largest measured
 YAW_RATE_MAX = 5.0  # rad/s
 Z_MAX = 10.0  # m or rad, ||z_i||_inf at any time (the formation's side is 8 m)
-Z_SETTLED = 0.1  # ||z_i||_inf after settle_from: the t_set tolerance of spec 7
+Z_SETTLED = 0.1  # ||z_i||_inf after settle_from: the t_set tolerance of docs/usv.md#claims-and-tests
 
 
 def hygiene_problems(tr: MultiTrajectory, settle_from: float = 20.0) -> list[str]:
-    """U7 (spec 7: "no NaN or inf; bh within [0, bh_max]; |tau| within limits; no run
-    diverges") as checks that can fail; "<check>: <detail>" strings, empty when all hold.
+    """U7 (docs/usv.md#claims-and-tests: "no NaN or inf; bh within [0, bh_max]; |tau| within limits;
+    no run diverges") as checks that can fail; "<check>: <detail>" strings, empty when all hold.
 
     * ``duration``: the episode ran its full duration to truncation, no divergence flag;
     * ``state bound``: |u|, |v| <= SPEED_MAX, |r| <= YAW_RATE_MAX, ||z_i||_inf <= Z_MAX;
     * ``settled``: ||z_i||_inf <= Z_SETTLED for t >= settle_from (it stays converged);
     * ``command limit``: the controller's own command before its saturation (raw: R^T taubar_k,
       windup: R^T taubar_(k+1) before the anti-windup clip) and what act() returned are within
-      the actuator limits (spec 4), i.e. no saturation ever engages (:class:`CommandProbe`);
-    * ``adaptive gains``: bh within [0, bh_max of spec 6.1].
+      the actuator limits (docs/usv.md#actuator-limits-and-options), i.e. no saturation ever engages
+      (:class:`CommandProbe`);
+    * ``adaptive gains``: bh within [0, bh_max of docs/usv.md#asofntsmc].
     """
     env = tr.extras["env"]
     n = int(round(tr.extras["duration"] / env.dt))
@@ -301,19 +303,20 @@ def test_U7_hygiene_30s(scenario, policy):
 @pytest.mark.parametrize("scenario", [DEFAULT, POS, ALT4])
 @pytest.mark.parametrize("policy", [ASOF, ASON])
 def test_U7_hygiene_60s(scenario, policy):
-    """Spec 7 U7: "no run diverges over 60 s" (about 1.3 s per run with numba)."""
+    """U7 in docs/usv.md#claim-table: "no run diverges over 60 s" (about 1.3 s per run with
+    numba)."""
     problems = hygiene_problems(episode(scenario, policy, 60.0))
     assert not problems, problems
 
 
 # ------------------------------------------------------- U7: steady state over 60 s, restated
-# Spec 6.1 (after the parameter table): "all three scenario variants stayed finite over 60 s,
-# with steady RMS(z) <= 0.011 and CI flat" (one prototype run each; spec 7 U7 repeats it).
-# That 0.011 is a single late-window sample of a run that floating-point rounding decides:
-# 1e-12 perturbations of the initial state (24 realizations per case) leave z unchanged to
-# <= 6.3e-7 up to 30 s, move it by 1.2e-5 .. 7.6e-3 by 45 s and by 0.014 .. 0.028 by 60 s.
-# Max per-axis RMS(z) per 10 s window (both followers), min / median / max over the 24:
-#                 [20,30]  [30,40]  [40,50]              [50,60]               max|z| [30,60]
+# docs/usv.md#asofntsmc (after the parameter table): "all three scenario variants stayed finite over
+# 60 s, with steady RMS(z) <= 0.011 and CI flat" (one prototype run each; U7 in
+# docs/usv.md#claim-table repeats it). That 0.011 is a single late-window sample of a run that
+# floating-point rounding decides: 1e-12 perturbations of the initial state (24 realizations per
+# case) leave z unchanged to <= 6.3e-7 up to 30 s, move it by 1.2e-5 .. 7.6e-3 by 45 s and by 0.014
+# .. 0.028 by 60 s. Max per-axis RMS(z) per 10 s window (both followers), min / median / max over
+# the 24: [20,30]  [30,40]  [40,50]              [50,60]               max|z| [30,60]
 #   default ASOF  .0095    .0118    .0106                .0074 / .0078 / .0093  .0239
 #   default ASON  .0119    .0137    .0121 / .0128 / .0131 .0113 / .0133 / .0150  .0237 - .0251
 #   _pos    ASOF  .0100    .0122    .0083 / .0083 / .0088 .0081 / .0094 / .0107  .0224
@@ -432,7 +435,7 @@ def test_U7_checks_detect_broken_controllers(case):
     "gains,rms_min",
     [
         ({"bh0": (20.0, 2.0, 0.4), "bh_max": (20.0, 2.0, 0.4)}, RMS_STEADY),  # measured RMS 0.030
-        ({"bh_max": (1e6, 1e6, 1e6)}, 1.0),  # no projection (spec 6.1): bh -> 3e3, RMS 3.5 .. 7.1
+        ({"bh_max": (1e6, 1e6, 1e6)}, 1.0),  # no projection (docs/usv.md#asofntsmc): bh -> 3e3, RMS 3.5 .. 7.1
     ],
     ids=["bh at 4x cap", "no bh cap"],
 )

@@ -1,6 +1,6 @@
-"""USV dynamics (spec usv_formation.md sections 3-4): the fused body-frame rhs against the
-matrix form, the inertial-frame identities the controllers use against the body-frame model,
-energy balance, and the disturbance readings."""
+"""USV dynamics (docs/usv.md#dynamics, docs/usv.md#disturbances-and-uncertainty): the fused
+body-frame rhs against the matrix form, the inertial-frame identities the controllers use against
+the body-frame model, energy balance, and the disturbance readings."""
 
 from __future__ import annotations
 
@@ -77,7 +77,8 @@ def test_array_backend_matches_scalar():
 
 
 def test_inertial_frame_identities_against_body_model():
-    """Spec 3: M_eta etaddot + C_eta etadot + D_eta etadot = R (tau + tau_w), D = Dbar + DeltaD."""
+    """docs/usv.md#dynamics: M_eta etaddot + C_eta etadot + D_eta etadot = R (tau + tau_w), D = Dbar
+    + DeltaD."""
     for p in (P0, P_COUPLED):
         for t, x, tau, ds in samples(30, seed=1):
             psi, nu = x[2], x[3:]

@@ -1,4 +1,5 @@
-"""Fast terminal sliding mode with the super-twisting algorithm, seed 004 Sec. IV (spec 6.3).
+"""Fast terminal sliding mode with the super-twisting algorithm, seed 004 Sec. IV
+(docs/cartpole.md#ftsmc-sta).
 
 Reconstructed [A] (eqs. 14-21 garbled): an integral fast terminal surface
 

@@ -1,4 +1,5 @@
-"""Global fast terminal sliding-mode control, "fast TSC" of seed 004 Sec. III (spec 6.2).
+"""Global fast terminal sliding-mode control, "fast TSC" of seed 004 Sec. III
+(docs/cartpole.md#gftsmc).
 
     s = edot + alpha e + beta sig(e)^(q/p)
     u = -(1/g0) [ f0 - thetaddot_d + alpha edot + beta (q/p) |e|^(q/p-1) edot

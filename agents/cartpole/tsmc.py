@@ -1,11 +1,12 @@
-"""Terminal sliding-mode control, "nominal TSC" of seed 004 Sec. II (spec 6.1).
+"""Terminal sliding-mode control, "nominal TSC" of seed 004 Sec. II (docs/cartpole.md#tsmc).
 
     s = edot + beta sig(e)^(q/p)
     u = -(1/g0) [ f0 - thetaddot_d + beta (q/p) |e|^(q/p - 1) edot + (l_d + gamma) sign(s) ]
 
 The paper writes f, g (eq. 5); these contain the unknown parts, so the nominal f0, g0 are
-used [spec 6, R]. Singularity guard [C]: in the factor |e|^(q/p-1) only, |e| is replaced by
-max(|e|, eps_e), eps_e = 1e-6 (caps the factor at ~52); e itself is unchanged in s.
+used (docs/cartpole.md#controllers-use-the-nominal-model, reconstructed). Singularity guard [C]: in
+the factor |e|^(q/p-1) only, |e| is replaced by max(|e|, eps_e), eps_e = 1e-6 (caps the factor at
+~52); e itself is unchanged in s.
 """
 
 from __future__ import annotations

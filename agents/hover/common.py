@@ -1,4 +1,4 @@
-"""What both hover controllers share (spec quanser_hover.md section 6): layout, surface, law.
+"""What both hover controllers share (docs/hover.md#controllers): layout, surface, law.
 
 Both baselines are paper eq. 13,
 
@@ -8,15 +8,15 @@ Both baselines are paper eq. 13,
 
 with M, C, Psi at the measured angles and rates and the nominal J (componentwise products).
 -M^-1 C Thetadot is the plant rhs of :mod:`smc_gym.dynamics.hover` at zero torque, so the
-linear solve is the same explicit Cramer formula as the plant's. Per step (spec 6): Gamma_k
-with I_k, then I_(k+1) = I_k + dt sig(s_k)^sigma2 (forward Euler; no reset, no anti-windup).
-sig(s)^0 is sign(s) (sign(0) = 0), never 0^0.
+linear solve is the same explicit Cramer formula as the plant's. Per step
+(docs/hover.md#controllers): Gamma_k with I_k, then I_(k+1) = I_k + dt sig(s_k)^sigma2 (forward
+Euler; no reset, no anti-windup). sig(s)^0 is sign(s) (sign(0) = 0), never 0^0.
 
 Output: body torques in ``action_mode="torque"``. If the env takes voltages
 (``action_mode="voltage"``), the policy clips Gamma to the torque Box +-(1.123, 1.123,
-0.346) N m and allocates it with the nominal constants (V = B^-1 [4 Kf bias, Gamma], spec
-3.3), exactly what the torque-mode env does before its own voltage clip, so both modes give
-the same applied voltages.
+0.346) N m and allocates it with the nominal constants (V = B^-1 [4 Kf bias, Gamma],
+docs/hover.md#thrust-and-torque-allocation), exactly what the torque-mode env does before its own
+voltage clip, so both modes give the same applied voltages.
 """
 
 from __future__ import annotations

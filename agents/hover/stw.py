@@ -4,8 +4,9 @@
 
 Same gains and Lambda as MSTW (paper Table 2). The paper's inline formula ``u = k1 |s|^(1/2)
 sign(s) - k2 int sign(s)`` drops the leading minus and psi_nom; it is read as shorthand for
-eq. 13 (spec 6). Note: eq. 14 with sigma1 = 1/2 needs k2 > 5.0 / 5.22 / 4.87, so the roll
-and pitch gains violate it although the paper says they satisfy it (spec 8.7).
+eq. 13 (docs/hover.md#controllers). Note: eq. 14 with sigma1 = 1/2 needs k2 > 5.0 / 5.22 / 4.87, so
+the roll and pitch gains violate it although the paper says they satisfy it
+(docs/hover.md#open-questions).
 """
 
 from __future__ import annotations

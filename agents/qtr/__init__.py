@@ -1,4 +1,5 @@
-"""QTR attitude baselines of seed 000 (spec qtr_attitude.md section 6), both with the ESO of 6.1."""
+"""QTR attitude baselines of seed 000 (docs/qtr.md#controllers), both with the ESO of
+docs/qtr.md#extended-state-observer."""
 
 from agents.qtr.eso import ESO, ESOGains
 from agents.qtr.fntsm_eso import FNTSMESO, FNTSMESOGains, fntsm_terms

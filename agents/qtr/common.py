@@ -1,14 +1,14 @@
-"""What both QTR baselines share (spec qtr_attitude.md 6.0): observation layout, nominal
+"""What both QTR baselines share (docs/qtr.md#common-rules): observation layout, nominal
 model, the ESO over the three channels, ESO-based errors and u = -g_hat^-1 nu.
 
-Per control step k (spec 6.0): (1) read y_k and the torque applied at k-1 from the
+Per control step k (docs/qtr.md#common-rules): (1) read y_k and the torque applied at k-1 from the
 observation; (2) advance the ESO one Euler step with y_k and u_(k-1), every term at the old
 estimates; (3) compute nu_k from the *updated* estimates (lambda, lambdadot, f_hat, sigma_hat);
 (4) u_k = -g_hat^-1 nu_k (the env clips it; the clipped value returns in the next observation).
 
 Policy state (12 components): ESO estimates [phi, p, theta, q, psi, r]_hat (rad, rad/s),
 sigma_hat (3, rad/s^2), then the sliding variables s of the last step (3, diagnostics only,
-never read back). All start at 0 (the known x(0) = 0; spec 5).
+never read back). All start at 0 (the known x(0) = 0; docs/qtr.md#scenarios).
 """
 
 from __future__ import annotations
@@ -27,7 +27,8 @@ XD, XD_DOT, XD_DDOT = (3, 4, 5), (6, 7, 8), (9, 10, 11)
 U_PREV = (12, 13, 14)  # torque applied over the previous step (N m)
 
 VARIANTS = ("reconstructed", "paper_literal")
-# printed values that variant="paper_literal" restores (spec 6.1-6.3)
+# printed values that variant="paper_literal" restores (docs/qtr.md#extended-state-observer,
+# docs/qtr.md#lfntsm-scheme-1, docs/qtr.md#fntsm-scheme-2)
 LITERAL = {"beta": 40.0, "eso_xi": 3.0, "reach_factor": "lambda"}
 
 # state indices

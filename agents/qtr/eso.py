@@ -1,4 +1,4 @@
-"""Third-order linear extended state observer (paper eq. 16; spec qtr_attitude.md 6.1).
+"""Third-order linear extended state observer (paper eq. 16; docs/qtr.md#extended-state-observer).
 
 A reusable component for any second-order channel ``xddot = b(x, u) + sigma`` with a
 measured position y: it estimates the position, the rate and the lumped disturbance sigma.
@@ -29,7 +29,7 @@ class ESOGains:
     rho1: float = 10.0
     rho2: float = 10.0
     rho3: float = 10.0
-    xi: float = 0.05  # [reconstructed] spec 6.1 (printed 3.0: too slow, the loop diverges)
+    xi: float = 0.05  # [reconstructed] docs/qtr.md#extended-state-observer (printed 3.0: too slow, the loop diverges)
 
     @property
     def l1(self) -> float:  # (1/s)

@@ -1,4 +1,5 @@
-"""Scheme 2 (comparison): FNTSM surface + exponential reaching law + ESO (seed 000; spec 6.3).
+"""Scheme 2 (comparison): FNTSM surface + exponential reaching law + ESO (seed 000;
+docs/qtr.md#fntsm-scheme-2).
 
 Per channel, with the ESO-based errors lambda, lambdadot (paper eq. 5 applied to lambda):
 
@@ -9,7 +10,8 @@ Per channel, with the ESO-based errors lambda, lambdadot (paper eq. 5 applied to
     u  = -g_hat^-1 nu
 
 (the print's "(lambdadot)^(2-p) sgn(lambdadot)" is sig(lambdadot)^(2-p)). Same ESO and the
-same beta / eso_xi reconstructions as scheme 1 (spec 6.3); ``reach_factor`` does not apply.
+same beta / eso_xi reconstructions as scheme 1 (docs/qtr.md#fntsm-scheme-2); ``reach_factor`` does
+not apply.
 """
 
 from __future__ import annotations

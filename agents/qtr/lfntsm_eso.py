@@ -1,4 +1,5 @@
-"""Scheme 1: LFNTSM surface + new double-power reaching law + ESO (seed 000; spec 6.2).
+"""Scheme 1: LFNTSM surface + new double-power reaching law + ESO (seed 000;
+docs/qtr.md#lfntsm-scheme-1).
 
 Per channel, with lambda = x1_hat - x_d, lambdadot = x2_hat - xdot_d, a = |lambda|,
 A = 1 + a, Lam = ln(1 + a) (paper eq. 13):
@@ -14,9 +15,10 @@ with ESO (eq. 17)
     u  = -g_hat^-1 nu
 
 in the non-singular form (beta/p) sig(lambdadot)^(2-p) A^(p-1) [...] (never |lambdadot|^(1-p)
-alone). Reconstructions (spec 6.1, 6.2), each switchable: beta = 0.025 (printed 40: the
-state "crawls"), eso_xi = 0.05 (printed 3: the loop diverges), reach_factor "lambda_dot"
-(printed (1 + |lambda|) in eq. 17, a lost dot). ``variant="paper_literal"`` restores all three.
+alone). Reconstructions (docs/qtr.md#extended-state-observer, docs/qtr.md#lfntsm-scheme-1), each
+switchable: beta = 0.025 (printed 40: the state "crawls"), eso_xi = 0.05 (printed 3: the loop
+diverges), reach_factor "lambda_dot" (printed (1 + |lambda|) in eq. 17, a lost dot).
+``variant="paper_literal"`` restores all three.
 """
 
 from __future__ import annotations

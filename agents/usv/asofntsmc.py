@@ -1,6 +1,7 @@
-"""Adaptive second-order fast nonsingular terminal SMC of seed 003 (ASOFNTSMC, spec 6.1).
+"""Adaptive second-order fast nonsingular terminal SMC of seed 003 (ASOFNTSMC,
+docs/usv.md#asofntsmc).
 
-Per follower, in the inertial frame (paper eqs. 10-21, restored in spec 6.1)::
+Per follower, in the inertial frame (paper eqs. 10-21, restored in docs/usv.md#asofntsmc)::
 
     s1    = zdot + K1 z,   s1dot = zddot + K1 zdot           (zddot from measured a_i, a_j)
     s2    = s1 + K2 sig(s1)^(g/h) + K3 sig(s1dot)^(a/b)
@@ -11,11 +12,11 @@ Per follower, in the inertial frame (paper eqs. 10-21, restored in spec 6.1)::
     bhdot_k = (a/b) phi_k kappa q_k,   kappa = sum_c k3c |s1dot_c|^(a/b-1) |s2_c|
 
 with X = taubar - N, SA = sum_j w_ij a_j, SJ = sum_j w_ij jerk_j (leader: its broadcast
-jerk; a follower: (a_j,k - a_j,k-1) / dt, 0 at k = 0). Discrete update (spec 6.1, order
+jerk; a follower: (a_j,k - a_j,k-1) / dt, 0 at k = 0). Discrete update (docs/usv.md#asofntsmc, order
 matters): tau_k = clip(R^T taubar_k); taubar_(k+1) = taubar_k + dt (tau_eq + tau_sw);
 anti-windup taubar_(k+1) <- R clip(R^T taubar_(k+1)); bh_(k+1) = clip(bh_k + dt bhdot, 0, bh_max).
 Internal states: taubar (3), bh (3), a started flag, the previous a_j of every slot (3 each).
-ASONTSMC (spec 6.2) is the same law with K2 = 0 (:mod:`agents.usv.asontsmc`).
+ASONTSMC (docs/usv.md#asontsmc) is the same law with K2 = 0 (:mod:`agents.usv.asontsmc`).
 
 :func:`law` is a pure function over components; on one env with numba installed it runs
 compiled as it stands (same floats): :class:`ASOFNTSMC` declares it (``kernel_law``, its

@@ -1,4 +1,5 @@
-"""Adaptive second-order nonsingular terminal SMC (ASONTSMC, paper Figs. 11-13; spec 6.2) [A].
+"""Adaptive second-order nonsingular terminal SMC (ASONTSMC, paper Figs. 11-13;
+docs/usv.md#asontsmc) [A].
 
 The paper never writes it out; it is ASOFNTSMC (:mod:`agents.usv.asofntsmc`) with K2 = 0:
 ``s2 = s1 + K3 sig(s1dot)^(a/b)`` and no K2 term in tau_eq. Same a/b, phi, bh(0), bh_max

@@ -1,4 +1,5 @@
-"""Nonsingular fast terminal SMC of ref. [39] as used in seed 003 Example 2 (spec 6.3) [A].
+"""Nonsingular fast terminal SMC of ref. [39] as used in seed 003 Example 2
+(docs/usv.md#method-of-ref-39) [A].
 
 Restored to the standard nonsingular terminal form on the generalized error (first-order
 SMC: sgn appears directly in tau, hence the chatter the paper contrasts)::

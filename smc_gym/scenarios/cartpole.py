@@ -1,4 +1,4 @@
-"""Cart-pole scenarios (spec cartpole.md section 5). State order [theta, thetadot, x_c, x_cdot]."""
+"""Cart-pole scenarios (docs/cartpole.md#scenarios). State order [theta, thetadot, x_c, x_cdot]."""
 
 from __future__ import annotations
 

@@ -1,8 +1,8 @@
-"""Quanser 3-DOF Hover scenarios (spec quanser_hover.md section 5).
+"""Quanser 3-DOF Hover scenarios (docs/hover.md#scenarios).
 
 State order [phi, theta, psi, phidot, thetadot, psidot] (rad, rad/s). Robustness events are
 settings the env reads (``motor_off_time``, ``mass_time``, ``pushes``), decided once per
-control step from t_k (spec 3.4); they never hold code.
+control step from t_k (docs/hover.md#integration-and-event-timing); they never hold code.
 """
 
 from __future__ import annotations

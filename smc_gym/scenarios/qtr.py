@@ -1,4 +1,4 @@
-"""QTR attitude scenarios (spec qtr_attitude.md section 5).
+"""QTR attitude scenarios (docs/qtr.md#scenarios).
 
 State order [phi, p, theta, q, psi, r] (rad, rad/s); the reference is the three angles
 [phi_d, theta_d, psi_d] (rad) with their two derivatives. Every scenario starts at rest at
@@ -16,7 +16,7 @@ DEFAULT = "qtr_step"
 DEG = math.pi / 180.0
 _X0 = FixedState((0.0,) * 6)
 _STEP = ConstantReference((3.0 * DEG, 5.0 * DEG, 2.0 * DEG))  # paper section 7: 3 / 5 / 2 deg
-_RANDOM = RandomSteps((0.0, 10.0), (-6.0 * DEG,) * 3, (6.0 * DEG,) * 3)  # [chosen] spec 5
+_RANDOM = RandomSteps((0.0, 10.0), (-6.0 * DEG,) * 3, (6.0 * DEG,) * 3)  # [chosen] docs/qtr.md#scenarios
 
 _DESC = "x(0) = 0, step to phi_d = 3, theta_d = 5, psi_d = 2 deg at t = 0"
 

@@ -1,4 +1,4 @@
-"""USV leader-follower formation scenarios (spec usv_formation.md section 5).
+"""USV leader-follower formation scenarios (docs/usv.md#scenarios).
 
 A scenario holds the formation as data: the number of followers N, the directed
 communication graph (adjacency over the nodes ordered L, 1, ..., N; ``a_ij > 0`` means
@@ -28,7 +28,7 @@ DEFAULT = "usv_paper_ex1"
 # ------------------------------------------------------------------------------ the leader
 @dataclass(frozen=True)
 class CircleLeader(Reference):
-    """Virtual leader on a circle with the tangent heading (spec 5) [P]/[C]:
+    """Virtual leader on a circle with the tangent heading (docs/usv.md#leader) [P]/[C]:
 
     eta_L = [cx + radius sin(omega t), cy + radius cos(omega t), psi0 - omega t]
 
@@ -178,7 +178,7 @@ def formation_scenario(
 
 
 _S48 = math.sqrt(48.0)
-_PAPER_GRAPH = ((0.0, 0.0, 0.0), (1.0, 0.0, 1.0), (1.0, 1.0, 0.0))  # A of spec section 2 [P]
+_PAPER_GRAPH = ((0.0, 0.0, 0.0), (1.0, 0.0, 1.0), (1.0, 1.0, 0.0))  # A of docs/usv.md#graph-and-formation-errors, printed
 _X0 = (-3.0, 3.0, 5.0 * math.pi / 6.0, 0.0, 0.0, 0.0, -1.0, -5.0, math.pi, 0.0, 0.0, 0.0)  # [A]
 _X0_POS = (3.0, 3.0, 5.0 * math.pi / 6.0, 0.0, 0.0, 0.0, 1.0, -5.0, math.pi, 0.0, 0.0, 0.0)
 _E = ((-_S48, 4.0, 0.0), (-_S48, -4.0, 0.0))  # [A]: equilateral triangle of side 8 m
