@@ -92,6 +92,12 @@ class ComponentPolicy:
                 self._kernel = compiled.make_act(self)
         return self._kernel
 
+    def __getstate__(self) -> dict:
+        # the compiled law is not picklable: dropped, compiled() rebuilds it at the next act
+        state = self.__dict__.copy()
+        state.pop("_kernel", None)
+        return state
+
     # -------------------------------------------------------------- written by subclasses
     def initial_state(self) -> list[float]:
         return []

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import numbers
+import warnings
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
@@ -120,12 +121,21 @@ class Param:
     length: int | None = None
     allow_none: bool = False
     extra_choices: tuple = ()  # e.g. "random" accepted by a float setting
+    # math.inf accepted: "off" / "no limit" (None always means "not given"); the string "none"
+    # is read as math.inf with a DeprecationWarning (its old spelling)
+    inf_off: bool = False
 
     def validate(self, name: str, value: Any, where: str) -> Any:
         if value is None:
             if self.allow_none:
                 return None
             raise ConfigError(f"{where}: {name}=None is not allowed; expected {self.describe()}")
+        if self.inf_off and isinstance(value, str) and value == "none":
+            warnings.warn(f"{where}: {name}='none' is deprecated; pass math.inf (off / no limit)", DeprecationWarning,
+                          stacklevel=2)
+            return math.inf
+        if self.inf_off and is_real(value) and as_float(value) == math.inf:
+            return math.inf
         if isinstance(value, str) and value in self.extra_choices:
             return value
         k = self.kind
@@ -183,6 +193,8 @@ class Param:
         rng = f"[{self.low if self.low is not None else '-inf'}, {self.high if self.high is not None else 'inf'}]"
         extra = f" or one of {list(self.extra_choices)}" if self.extra_choices else ""
         none = " or None" if self.allow_none else ""
+        if self.inf_off:
+            extra += " or math.inf (off)"
         if self.kind == "vector":
             return f"{self.length} numbers in {rng}{extra}{none}"
         return f"a {self.kind} in {rng}{extra}{none}"

@@ -4,9 +4,9 @@ smc-gym runs on its pure-Python/numpy code alone. Where one control step does to
 arithmetic for the interpreter, numba compiles the *same* Python functions, and the compiled
 path takes their place when numba is installed (``pip install "smc-gym[fast]"``):
 
-* the USV env's integration (2 followers x 10 RK4 sub-steps of 1 ms, spec usv_formation.md
-  section 3): :mod:`smc_gym.dynamics.usv_kernel` compiles :func:`smc_gym.dynamics.usv.deriv`
-  with :func:`smc_gym.dynamics.integrators.make_rk4_array`;
+* the USV env's integration (2 followers x 10 RK4 sub-steps of 1 ms,
+  docs/usv.md#integration): :mod:`smc_gym.dynamics.usv_kernel` compiles
+  :func:`smc_gym.dynamics.usv.deriv` with :func:`smc_gym.dynamics.integrators.make_rk4_array`;
 * the hover env's integration: :mod:`smc_gym.dynamics.hover_kernel` compiles
   :func:`smc_gym.dynamics.hover.plant_deriv` the same way;
 * the scripted laws that declare a ``kernel_law`` (ASOFNTSMC/ASONTSMC, MSTW/STW), on one env:

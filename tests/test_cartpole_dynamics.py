@@ -21,7 +21,7 @@ def test_nominal_values_of_spec():
 
 def test_energy_conserved_frictionless_unforced():
     """RK4 at 1 ms keeps the energy of the free cart-pole to 1e-9 relative over 5 s of large swings."""
-    f = lambda t, x, u: cp.rhs(x, 0.0, 0.0, P)  # noqa: E731
+    f = cp.make_rhs(P, 0.0, 0.0)  # the unperturbed plant
     x = [1.2, 0.0, 0.0, 0.0]
     e0 = cp.energy(x, P)
     drift = 0.0
@@ -34,7 +34,7 @@ def test_energy_conserved_frictionless_unforced():
 
 def test_momentum_conserved_unforced():
     """No horizontal external force: total horizontal momentum is conserved."""
-    f = lambda t, x, u: cp.rhs(x, 0.0, 0.0, P)  # noqa: E731
+    f = cp.make_rhs(P, 0.0, 0.0)  # the unperturbed plant
 
     def momentum(x):
         th, thd, _, xcd = x
@@ -48,23 +48,32 @@ def test_momentum_conserved_unforced():
 
 
 def test_fused_rhs_equals_composed_rhs():
+    """The fused plant equals f0 + g0 u + D (the controllers' nominal functions and the paper's
+    perturbation, composed) with the cart equation of the module docstring."""
     rng = np.random.default_rng(1)
+    mt, ml = P.mc + P.m, P.m * P.l
     for _ in range(50):
         x = rng.normal(size=4).tolist()
         u, t, us, ds = rng.normal() * 10, rng.uniform(0, 10), rng.uniform(0, 2), rng.uniform(0, 2)
-        D = us * (cp.delta_f(x[0], x[1]) + cp.delta_g(x[0]) * u) + ds * math.sin(t)
-        a = cp.rhs(x, u, D, P)
-        b = cp.rhs_perturbed(t, x, u, P, us, ds)
-        assert np.allclose(a, b, rtol=1e-13, atol=1e-13)
+        th, thd = x[0], x[1]
+        D = us * (cp.delta_f(th, thd) + cp.delta_g(th) * u) + ds * math.sin(t)
+        thdd = cp.f0(th, thd, P) + cp.g0(th, P) * u + D
+        xcdd = (u - ml * thd * thd * math.sin(th) + ml * thdd * math.cos(th)) / mt
+        b = cp.rhs(t, x, u, P, us, ds)
+        assert np.allclose([thd, thdd, x[3], xcdd], b, rtol=1e-13, atol=1e-13)
+        # info["disturbance"] terms: the same Delta_f, Delta_g u, d
+        tot, dfv, dgu, d = cp.disturbance_terms(t, th, thd, u, us, ds)
+        assert (dfv, dgu, d) == (us * cp.delta_f(th, thd), us * cp.delta_g(th) * u, ds * math.sin(t))
+        assert tot == pytest.approx(D, rel=1e-14, abs=1e-14)
 
 
 def test_scalar_and_array_backends_agree():
     rng = np.random.default_rng(2)
     X = rng.normal(size=(4, 16))
     u = rng.normal(size=16)
-    arr = cp.rhs_perturbed(0.3, list(X), u, P, 1.0, 1.0, ARRAY)
+    arr = cp.rhs(0.3, list(X), u, P, 1.0, 1.0, ARRAY)
     for i in range(16):
-        sc = cp.rhs_perturbed(0.3, X[:, i].tolist(), float(u[i]), P, 1.0, 1.0, SCALAR)
+        sc = cp.rhs(0.3, X[:, i].tolist(), float(u[i]), P, 1.0, 1.0, SCALAR)
         assert np.allclose([a[i] for a in arr], sc, rtol=1e-14, atol=1e-14)
 
 

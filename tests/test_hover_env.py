@@ -188,7 +188,7 @@ def test_encoder_quantization_and_rate_filter():
     np.testing.assert_allclose(obs[:3] / q, np.round(obs[:3] / q), atol=1e-9)
     assert np.all(np.abs(obs[:3] - info["state"][:3]) <= q / 2 + 1e-15)
     assert np.all(obs[3:6] == 0.0)
-    ideal = make(scenario="hover_stab_mstw_ic", encoder_counts="none", rate_filter_wc="none")
+    ideal = make(scenario="hover_stab_mstw_ic", encoder_counts=math.inf, rate_filter_wc=math.inf)
     obs_i, info_i = ideal.reset(seed=0)
     np.testing.assert_array_equal(obs_i[:6], info_i["state"])
     obs_i, _, _, _, info_i = ideal.step(np.array([0.5, 0.5, 0.1]))

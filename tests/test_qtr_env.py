@@ -56,7 +56,8 @@ def test_previous_torque_and_clip():
     obs, _, _, _, info = env.step(np.array([100.0, -3.0, -80.0]))
     assert np.array_equal(info["control"], [50.0, -3.0, -50.0])
     assert np.array_equal(obs[12:15], [50.0, -3.0, -50.0])
-    env = make(torque_limit=None)
+    assert make(torque_limit=None).unwrapped.torque_limit == 50.0  # None: the scenario's value
+    env = make(torque_limit=math.inf)  # no clip
     assert np.all(env.action_space.high == 1e4) and env.unwrapped.torque_limit is None
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.array([100.0, 0.0, -2000.0]))

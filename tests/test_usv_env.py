@@ -158,7 +158,7 @@ def test_infos_at_reset_and_after_a_step():
         assert infos[a]["t"] == 0.0
         np.testing.assert_array_equal(infos[a]["control"], 0.0)
         assert infos[a]["state"].shape == (6,) and infos[a]["disturbance"].shape == (6,)
-    # spec 5 check values
+    # docs/usv.md#scenario-table check values
     np.testing.assert_allclose(infos["usv_1"]["formation_error"], [0.964, -2.000, 1.047], atol=5e-4)
     np.testing.assert_allclose(infos["usv_2"]["formation_error"], [3.964, -2.000, 1.833], atol=5e-4)
     np.testing.assert_allclose(infos["usv_1"]["reference"], [-math.sqrt(48), 7.0, 0.0], atol=1e-12)

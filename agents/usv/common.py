@@ -19,10 +19,8 @@ import numpy as np
 
 from agents.base import ComponentPolicy, env_facts
 from smc_gym.backend import ARRAY, SCALAR
+from smc_gym.envs.usv_task import OWN, SLOT  # the observation layout, defined once by the env
 from smc_gym.errors import check_keys
-
-OWN = 9
-SLOT = 12
 
 
 def _usv_nominal(env: Any):

@@ -1,24 +1,10 @@
-"""Disturbance, noise and filter models: seeded, composable data evaluated inside RK4 stages.
+"""Measurement (sensor) models shared by the plants: encoder quantization (:func:`quantize`).
 
-Every model names where it enters (``entry``: "torque", "acceleration", "force",
-"measurement", ...), has ``reset(rng)`` (draws its random parts, if any, from the env's one
-stream) and is evaluated at ``(t, x, xp)`` over components, so it serves one env and a batch.
-``make_disturbance({"type": ..., ...})`` builds one from a dict and rejects unknown keys.
+The plants' disturbances are part of their equations (fused into the right-hand sides in
+:mod:`smc_gym.dynamics`, evaluated at every RK4 stage); their sensor filters are written in the
+envs' sensor hooks.
 """
 
-from smc_gym.disturbances.models import (
-    DISTURBANCES,
-    ConstantDisturbance,
-    Disturbance,
-    HalfSinePulses,
-    Sinusoids,
-    SumDisturbance,
-    ZeroDisturbance,
-    make_disturbance,
-)
-from smc_gym.disturbances.sensors import FirstOrderLowPass, quantize
+from smc_gym.disturbances.sensors import quantize
 
-__all__ = [
-    "DISTURBANCES", "ConstantDisturbance", "Disturbance", "FirstOrderLowPass", "HalfSinePulses",
-    "Sinusoids", "SumDisturbance", "ZeroDisturbance", "make_disturbance", "quantize",
-]
+__all__ = ["quantize"]

@@ -63,40 +63,42 @@ def delta_g(theta, xp=SCALAR):
     return 0.2 * xp.cos(theta)
 
 
-def rhs(x, u, D, p: CartPoleParams, xp=SCALAR) -> list:
-    """State derivative of x = [theta, thetadot, x_c, x_cdot] under force u and perturbation D.
+def disturbance_terms(t, theta, thetadot, u, us, ds, xp=SCALAR) -> list:
+    """[D, us Delta_f, us Delta_g u, d] (rad/s^2) at (t, x, u): the perturbation of :class:`CartPoleRHS`
+    term by term, for ``info["disturbance"]`` (with ``us``, ``ds`` the env's scales; d = ds sin t).
 
-    ``D`` is the total angular-acceleration perturbation Delta_f + Delta_g u + d (rad/s^2).
+    D here is the sum of the three reported terms; the plant sums the same terms as
+    ``us (Delta_f + Delta_g u) + d``, which can differ from this D in the last bit.
     """
-    th, thd, _, xcd = x
-    s, c = xp.sin(th), xp.cos(th)
-    mt = p.mc + p.m
-    ml = p.m * p.l
-    den = p.l * (4.0 / 3.0 - p.m * c * c / mt)
-    thdd = (p.g * s - ml * thd * thd * c * s / mt + (c / mt) * u) / den + D
-    xcdd = (u - ml * thd * thd * s + ml * thdd * c) / mt
-    return [thd, thdd, xcd, xcdd]
+    dfv = us * delta_f(theta, thetadot, xp)
+    dgu = us * delta_g(theta, xp) * u
+    d = ds * xp.sin(t)
+    return [dfv + dgu + d, dfv, dgu, d]
 
 
-def make_rhs(p: CartPoleParams, us, ds, xp=SCALAR):
-    """The plant's right-hand side with the paper's perturbation, parameters bound once.
+class CartPoleRHS:
+    """The plant's right-hand side with the paper's perturbation, parameters bound once: the one
+    copy of the equations of motion (module docstring) that the envs integrate.
 
-    Returns ``f(t, x, u) -> (thetadot, thetaddot, x_cdot, x_cddot)`` with
-    D = us (Delta_f + Delta_g u_0) + ds sin t (spec section 4). Constants are bound as locals
-    because f runs 40 times per control step; ``us``, ``ds`` may be floats or (N,) arrays.
-    It equals ``rhs(x, u_0, D, p)`` (a test checks it).
+    ``CartPoleRHS(p, us, ds, xp).f(t, x, u) -> (thetadot, thetaddot, x_cdot, x_cddot)`` with
+    D = us (Delta_f + Delta_g u_0) + ds sin t (spec section 4; ``us``, ``ds`` floats or (N,)
+    arrays). An object, not a closure, so that an env holding ``f`` pickles and deep-copies.
     """
-    sin, cos = xp.sin, xp.cos
-    g, m, l = p.g, p.m, p.l
-    mt = p.mc + p.m
-    ml = m * l
-    ml_mt = ml / mt
-    m_mt = m / mt
-    inv_mt = 1.0 / mt
-    l43 = 4.0 / 3.0 * l
-    lm_mt = l * m_mt
 
-    def f(t, x, u):
+    __slots__ = ("c",)
+
+    def __init__(self, p: CartPoleParams, us, ds, xp=SCALAR) -> None:
+        mt = p.mc + p.m
+        ml = p.m * p.l
+        m_mt = p.m / mt
+        # (sin, cos, g, m l / mt, 1 / mt, 4/3 l, l m / mt, m l, us, ds)
+        self.c = (xp.sin, xp.cos, p.g, ml / mt, 1.0 / mt, 4.0 / 3.0 * p.l, p.l * m_mt, ml, us, ds)
+
+    def f(self, t, x, u):
+        """The state derivative at time t (s), state x, force u = [u_0] (N). It runs 40 times per
+        control step, so S(theta), f0, g0 and the perturbation are fused here (Delta_f, Delta_g as
+        in :func:`delta_f`, :func:`delta_g`; the test suite checks it against their composition)."""
+        sin, cos, g, ml_mt, inv_mt, l43, lm_mt, ml, us, ds = self.c
         th, thd, _, xcd = x
         u0 = u[0]
         s = sin(th)
@@ -107,12 +109,16 @@ def make_rhs(p: CartPoleParams, us, ds, xp=SCALAR):
         )
         return thd, thdd, xcd, (u0 - ml * thd2 * s + ml * thdd * c) * inv_mt
 
-    return f
+
+def make_rhs(p: CartPoleParams, us, ds, xp=SCALAR):
+    """``f(t, x, u)`` of :class:`CartPoleRHS` (a picklable bound method)."""
+    return CartPoleRHS(p, us, ds, xp).f
 
 
-def rhs_perturbed(t, x, u, p: CartPoleParams, us, ds, xp=SCALAR) -> tuple:
-    """One evaluation of :func:`make_rhs` (for tests and one-off use)."""
-    return make_rhs(p, us, ds, xp)(t, x, [u])
+def rhs(t, x, u, p: CartPoleParams, us=0.0, ds=0.0, xp=SCALAR) -> tuple:
+    """One evaluation of :class:`CartPoleRHS` at force u (a float, N): the derivative of
+    x = [theta, thetadot, x_c, x_cdot]; ``us = ds = 0`` is the unperturbed plant."""
+    return CartPoleRHS(p, us, ds, xp).f(t, x, (u,))
 
 
 def energy(x, p: CartPoleParams) -> float:

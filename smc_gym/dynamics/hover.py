@@ -211,6 +211,22 @@ def plant_deriv(t, x, tau, mass_on, q, xp=SCALAR) -> tuple:
     return rhs(x, tau, g, Jx, Jy + mass_on * dJ, Jz + mass_on * dJ, mass_on * magl, m22p, xp)
 
 
+class PlantRHS:
+    """:func:`plant_deriv` with the episode's constants bound: ``PlantRHS(q, xp).f(t, x, u)``,
+    u the env's plant input (3 torques with the step's ``mass_on`` as an attribute).
+
+    An object, not a closure, so that an env holding ``f`` pickles and deep-copies.
+    """
+
+    __slots__ = ("q", "xp")
+
+    def __init__(self, q: tuple, xp=SCALAR) -> None:
+        self.q, self.xp = q, xp
+
+    def f(self, t, x, u):
+        return plant_deriv(t, x, u, u.mass_on, self.q, self.xp)
+
+
 def plant_constants(Jxx, Jyy, Jzz, dJ, magl, m22_printed, gext, pushes, width, t0, c0, s0, a_roll, a_pitch,
                     a_yaw) -> tuple:
     """The flat constants ``q`` of :func:`plant_deriv`: true inertias (kg m^2), the added

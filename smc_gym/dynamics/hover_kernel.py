@@ -99,15 +99,24 @@ def make_batch_stepper(q: tuple, n: int, dt: float, n_sub: int):
     P = np.empty((n, 6, pulses[0].shape[0]))  # env i's pulses contiguous in P[i]
     for k, a in enumerate(pulses):
         P[:, k] = a.T if a.ndim == 2 else a  # per env (n_pulses, n), or the same for all (the dummy pulse)
-    qc = (C, P, bool(q[9]))
+    return BatchStepper((C, P, bool(q[9])), n, dt, n_sub).step
 
-    def step(t0, X, u):
+
+class BatchStepper:
+    """:func:`make_batch_stepper`'s ``step``: an object (no compiled function inside), so that
+    an env holding it pickles; the compiled kernels are module globals, found again on loading."""
+
+    __slots__ = ("qc", "n", "dt", "n_sub")
+
+    def __init__(self, qc, n, dt, n_sub) -> None:
+        self.qc, self.n, self.dt, self.n_sub = qc, n, dt, n_sub
+
+    def step(self, t0, X, u):
+        n = self.n
         T = np.broadcast_to(np.asarray(t0, dtype=np.float64), (n,)).copy()
         U = np.empty((n, 4))
         U[:, 0], U[:, 1], U[:, 2], U[:, 3] = u[0], u[1], u[2], u.mass_on
-        return advance_batch(T, np.ascontiguousarray(X.T), U, dt, n_sub, qc).T
-
-    return step
+        return advance_batch(T, np.ascontiguousarray(X.T), U, self.dt, self.n_sub, self.qc).T
 
 
 def make_stepper(q: tuple, dt: float, n_sub: int):
@@ -116,8 +125,18 @@ def make_stepper(q: tuple, dt: float, n_sub: int):
     n = 11  # q's scalars, then the six pulse tuples
     qc = tuple(float(v) if i != 9 else bool(v) for i, v in enumerate(q[:n])) + tuple(
         tuple(float(v) for v in a) for a in q[n:])
+    return Stepper(qc, dt, n_sub).step
 
-    def step(t0, x, u):
-        return advance(t0, (x[0], x[1], x[2], x[3], x[4], x[5]), (u[0], u[1], u[2], u.mass_on), dt, n_sub, qc).tolist()
 
-    return step
+class Stepper:
+    """:func:`make_stepper`'s ``step``: an object (no compiled function inside), so that an env
+    holding it pickles; the compiled kernels are module globals, found again on loading."""
+
+    __slots__ = ("qc", "dt", "n_sub")
+
+    def __init__(self, qc, dt, n_sub) -> None:
+        self.qc, self.dt, self.n_sub = qc, dt, n_sub
+
+    def step(self, t0, x, u):
+        return advance(t0, (x[0], x[1], x[2], x[3], x[4], x[5]), (u[0], u[1], u[2], u.mass_on), self.dt, self.n_sub,
+                       self.qc).tolist()

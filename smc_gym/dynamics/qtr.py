@@ -161,6 +161,21 @@ def rhs(t, x, u, m: QTRModel, ds, da, xp=SCALAR) -> tuple:
     )
 
 
+class QTRRHS:
+    """:func:`rhs` with the model and the disturbance scales bound: ``QTRRHS(m, ds, da, xp).f(t, x, u)``.
+
+    An object, not a closure, so that an env holding ``f`` pickles and deep-copies.
+    """
+
+    __slots__ = ("m", "ds", "da", "xp")
+
+    def __init__(self, m: QTRModel, ds, da, xp=SCALAR) -> None:
+        self.m, self.ds, self.da, self.xp = m, ds, da, xp
+
+    def f(self, t, x, u):
+        return rhs(t, x, u, self.m, self.ds, self.da, self.xp)
+
+
 def composite_disturbance(t, x, u, true: QTRModel, nom: QTRModel, ds, da, xp=SCALAR) -> tuple:
     """(sigma_true (3, rad/s^2), tau_d (3)): the composite disturbance of spec 4.2 at (t, x, u).
 

@@ -167,25 +167,33 @@ def make_rhs(p: USVParams, ds: float = 1.0, dmode: int = 1, xp=SCALAR, tp=SCALAR
     times per follower per control step at only 2 n_sub + 1 distinct stage times: with
     ``memo`` (float times only) ``f.cache`` keeps those values, keyed by the stage time and
     cleared by the env at every control step, so all followers share them. ``ds`` may be an
-    ``(N,)`` array that the caller updates in place (read at every call).
+    ``(N,)`` array that the caller updates in place (read at every call). ``f`` is a
+    ``functools.partial`` of a module-level function (so an env holding it pickles).
     """
-    sin, cos = xp.sin, xp.cos
-    tsin, tcos = tp.sin, tp.cos
-    q = model_constants(p, ds, dmode)
     cache: dict = {}
-
-    def f(t, x, tau):
-        if memo:
-            w = cache.get(t)
-            if w is None:
-                w = cache[t] = wave(t, ds, tsin, tcos)
-        else:
-            w = wave(t, ds, tsin, tcos)
-        psi = x[2]
-        return deriv(x, cos(psi), sin(psi), tau, w, q)
-
+    q = model_constants(p, ds, dmode)
+    if memo:
+        f = functools.partial(_rhs_memo, xp.sin, xp.cos, tp.sin, tp.cos, q, ds, cache)
+    else:
+        f = functools.partial(_rhs_plain, xp.sin, xp.cos, tp.sin, tp.cos, q, ds)
     f.cache = cache
     return f
+
+
+def _rhs_memo(sin, cos, tsin, tcos, q, ds, cache, t, x, tau):
+    """:func:`make_rhs`'s ``f`` with tau_w memoised per stage time in ``cache``."""
+    w = cache.get(t)
+    if w is None:
+        w = cache[t] = wave(t, ds, tsin, tcos)
+    psi = x[2]
+    return deriv(x, cos(psi), sin(psi), tau, w, q)
+
+
+def _rhs_plain(sin, cos, tsin, tcos, q, ds, t, x, tau):
+    """:func:`make_rhs`'s ``f`` without the memo."""
+    w = wave(t, ds, tsin, tcos)
+    psi = x[2]
+    return deriv(x, cos(psi), sin(psi), tau, w, q)
 
 
 def accel(c, s, nudot, nu) -> list:

@@ -10,6 +10,7 @@ Imported only when :func:`smc_gym.jit.enabled` (numba installed, ``SMC_GYM_JIT``
 from __future__ import annotations
 
 import math
+from functools import partial
 
 import numpy as np
 
@@ -91,11 +92,13 @@ def make_stepper(p: usv.USVParams, ds: float, dmode: int, dt: float, n_sub: int,
     "non_finite" or "state_bounds"), with the episode's constants."""
     q = tuple(float(v) for v in usv.model_constants(p, float(ds), dmode))
     b = tuple(float(v) for v in bounds)
+    # a partial of a module-level function: an env holding it pickles (no compiled object inside)
+    return partial(_step, q, b, dt, n_sub)
 
-    def step(t0: float, t1: float, xs: list, us: list):
-        X = np.array(xs, dtype=np.float64)
-        U = np.array(us, dtype=np.float64)
-        Y, A, code = advance(float(t0), float(t1), X, U, dt, n_sub, q, b)
-        return Y.tolist(), (A.tolist() if code == 0 else None), REASONS[code]
 
-    return step
+def _step(q, b, dt, n_sub, t0: float, t1: float, xs: list, us: list):
+    """:func:`make_stepper`'s ``step`` with the episode's constants ``q`` and ``bounds`` b."""
+    X = np.array(xs, dtype=np.float64)
+    U = np.array(us, dtype=np.float64)
+    Y, A, code = advance(float(t0), float(t1), X, U, dt, n_sub, q, b)
+    return Y.tolist(), (A.tolist() if code == 0 else None), REASONS[code]

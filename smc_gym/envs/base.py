@@ -11,7 +11,9 @@ of pure hooks written over state components with a backend ``xp`` (see
   per step);
 * ``step``: action validation (shape, numeric, finite -> else ``InvalidActionError``, a
   ``ValueError``), clipping to the action Box, RK4 with ``substeps`` sub-steps and the
-  control held, sensors, reward, divergence check, truncation at the scenario's duration;
+  control held, sensors, reward, divergence check, truncation at the scenario's duration
+  (the protocol is :class:`smc_gym.envs.step.EpisodeStep`, shared with the USV env; this
+  class supplies its plant parts ``_integrate``, ``_commit``, ...);
 * time settings (:mod:`smc_gym.config`): ``dt`` in (0, 1] s, ``duration`` in (0, 1e6] s with
   dt <= duration and at most 1e9 steps, ``substeps`` an integer in [1, 10 000] (Python or
   numpy integers; a non-integral float is refused), else ``ConfigError`` at construction;
@@ -46,8 +48,9 @@ from smc_gym.config import (
     resolve_settings,
 )
 from smc_gym.dynamics.integrators import rk4
-from smc_gym.envs.rendering import MatplotlibRenderer
+from smc_gym.envs.step import EpisodeStep, divergence
 from smc_gym.errors import ConfigError, InvalidActionError
+from smc_gym.render import RealTimeMetadata
 from smc_gym.scenarios import Scenario, resolve_scenario
 
 NOISE_BLOCK = 1024  # steps of measurement noise drawn at once (same stream as per-step draws)
@@ -88,10 +91,11 @@ def action_list(action: Any, low: np.ndarray, high: np.ndarray, lo_list: list, h
     return validate_action(action, low, high, env_id).tolist()
 
 
-class SMCEnv(gym.Env):
+class SMCEnv(EpisodeStep, gym.Env):
     """Base class; see the module docstring. Subclasses set the class variables and hooks."""
 
-    metadata: ClassVar[dict] = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
+    # render_fps = 1 / dt (one frame per step plays in real time; smc_gym.render.RealTimeMetadata)
+    metadata: ClassVar[dict] = RealTimeMetadata({"render_modes": ["human", "rgb_array"]})
 
     env_id: ClassVar[str] = "smc_gym/Base-v0"
     plant: ClassVar[str] = ""
@@ -158,7 +162,7 @@ class SMCEnv(gym.Env):
         self._t = 0.0
         self._x: list[float] = []
         self._history: list | None = [] if render_mode else None
-        self._renderer: MatplotlibRenderer | None = None
+        self._renderer: Any = None  # smc_gym.render.Renderer, made at the first render()
 
     # ------------------------------------------------------------------ hooks (plant writes)
     def _configure(self) -> None:
@@ -174,8 +178,9 @@ class SMCEnv(gym.Env):
     def _deriv_fn(self, ep, xp):  # pragma: no cover - abstract
         """Return ``f(t, x, u) -> derivative components`` of the true plant for episode ``ep``.
 
-        A closure with the episode's parameters bound as locals: it runs 4 x substeps times
-        per control step, so it should call the plant's pure rhs and little else.
+        A picklable callable (the bound ``f`` of a small class holding the episode's parameters,
+        not a closure, so the env pickles and deep-copies mid-episode): it runs 4 x substeps
+        times per control step, so it should call the plant's pure rhs and little else.
         """
         raise NotImplementedError
 
@@ -263,50 +268,44 @@ class SMCEnv(gym.Env):
         u = action_list(action, self._act_low, self._act_high, self._lo_list, self._hi_list, self.env_id)
         t0 = self._t
         u, aux = self._actuate(u, t0, self._aux, self._ep, SCALAR)
+        return self._protocol_step(u, t0, aux)  # smc_gym.envs.step.EpisodeStep
+
+    # ------------------------------------------------------- the step protocol's plant parts
+    def _integrate(self, t0, u, aux):
         if self._stepper is None:
             x_new = rk4(self._f, t0, self._x, u, self.dt, self.substeps)
         else:  # compiled, same floats (smc_gym.jit)
             x_new = self._stepper(t0, self._x, u)
-        self._k += 1
-        t1 = self._k * self.dt
-        # one pass: a NaN fails every comparison, so this also catches non-finite states
-        for v, b in zip(x_new, self._bound_list):
-            if not -b <= v <= b:
-                reason = "state_bounds" if all(map(math.isfinite, x_new)) else "non_finite"
-                # keep the last finite state and observation; the episode ends here
-                info = self._info(control=u, t=t1)
-                info["diverged"] = True
-                info["termination"] = reason
-                self._over = True
-                return self._last_obs.copy(), 0.0, True, False, info
+        return x_new, divergence(x_new, self._bound_list), aux
+
+    def _diverged_info(self, u, t1) -> dict:
+        return self._info(control=u, t=t1)
+
+    def _commit(self, x_new, u, t1, aux):
         u_prev = self._u
         self._x = x_new
         self._t = t1
         self._u = u
         self._aux = self._update_aux(aux, x_new, u, self._ep, self._noise(), SCALAR)
-        self._ref = self._ref_obj(t1, SCALAR)
-        comps = self._observe(t1, x_new, self._aux, u, self._ref, self._ep, SCALAR)
-        reward = float(self._reward(t1, x_new, u, u_prev, self._ref, self._ep, SCALAR))
-        terminated = bool(self._termination(x_new, self._ref, SCALAR))
+        self._ref = ref = self._ref_obj(t1, SCALAR)
+        # the outputs at t1
+        ep = self._ep
+        comps = self._observe(t1, x_new, self._aux, u, ref, ep, SCALAR)
+        reward = float(self._reward(t1, x_new, u, u_prev, ref, ep, SCALAR))
+        terminated = self._termination(x_new, ref, SCALAR)
         if not (all(map(math.isfinite, comps)) and math.isfinite(reward)):
-            info = self._info()
-            info["diverged"] = True
-            info["termination"] = "non_finite"
-            self._over = True
-            return self._last_obs.copy(), 0.0, True, False, info
+            return None
         obs = np.array(comps, dtype=np.float64)
         self._last_obs = obs
-        truncated = self._k >= self.max_steps and not terminated
-        if terminated or truncated:
-            self._over = True
-        info = self._info()
-        if terminated:
-            info["termination"] = "task"
-        if self._history is not None:
-            self._history.append((t1, list(x_new), list(self._ref[0]), list(u)))
-            if self.render_mode == "human":
-                self.render()
-        return obs, reward, terminated, truncated, info
+        return obs, reward, terminated
+
+    def _end_episode(self) -> None:
+        self._over = True
+
+    def _record(self) -> None:
+        self._history.append((self._t, list(self._x), list(self._ref[0]), list(self._u)))
+        if self.render_mode == "human":
+            self.render()
 
     # ------------------------------------------------------------------------- internals
     def _reset_needed(self) -> str:
@@ -364,28 +363,24 @@ class SMCEnv(gym.Env):
 
     # -------------------------------------------------------------------------- rendering
     def render(self):
+        """The current frame (``render_mode="rgb_array"``: uint8 (400, 640, 3)), drawn by
+        :mod:`smc_gym.render` from the state, reference and history; it changes nothing.
+        ``metadata["render_fps"]`` = 1 / dt: a video of one frame per step is real time."""
         if self.render_mode is None:
             gym.logger.warn(f"{self.env_id}: render() called without render_mode; pass render_mode='rgb_array'")
             return None
         if self._renderer is None:
-            self._renderer = MatplotlibRenderer(self.render_mode)
-        return self._renderer.render(self._draw)
+            from smc_gym.render import Renderer
 
-    def _draw(self, fig) -> None:
+            self._renderer = Renderer(self.render_mode)
+        return self._renderer.frame(self._draw)
+
+    def _draw(self, canvas) -> None:
         """Default drawing: each tracked position against its reference over time."""
-        hist = self._history or []
-        if not hist:
-            return
-        t = np.array([h[0] for h in hist])
-        x = np.array([h[1] for h in hist])
-        r = np.array([h[2] for h in hist])
-        n = len(self.position_index)
-        for j, i in enumerate(self.position_index):
-            ax = fig.add_subplot(n, 1, j + 1)
-            ax.plot(t, x[:, i], label=self.state_names[i])
-            ax.plot(t, r[:, j], "--", label="reference")
-            ax.legend(loc="upper right", fontsize=7)
-        fig.axes[-1].set_xlabel("t [s]")
+        from smc_gym.render import draw_tracking
+
+        draw_tracking(canvas, env_id=self.env_id, scenario=self.scenario.name, t=self._t, hist=self._history,
+                      idx=self.position_index, names=[self.state_names[i] for i in self.position_index])
 
     def close(self):
         if self._renderer is not None:

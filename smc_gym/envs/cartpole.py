@@ -12,6 +12,7 @@ from smc_gym.envs.base import SMCEnv
 U_MAX = 50.0  # actuator limit |u| (N), spec section 4 [C]
 US_RANGE = (0.0, 1.5)  # uncertainty_scale="random" draws from here
 DS_RANGE = (0.0, 2.0)  # disturbance_scale="random" draws from here
+FALLEN = 0.5 * math.pi  # |theta| at which the pole has fallen (rad)
 
 
 @dataclass(frozen=True)
@@ -83,7 +84,8 @@ class CartPoleEnv(SMCEnv):
 
     ``gym.make("smc_gym/CartPole-v0", scenario="cartpole_paper_case1", dt=0.01,
     substeps=10, duration=None, uncertainty_scale=None, disturbance_scale=None,
-    track_limit=None, render_mode=None)``. None means "the scenario's value".
+    track_limit=None, render_mode=None)``. None means "the scenario's value" (no scenario
+    sets ``track_limit``: no limit); ``track_limit=math.inf`` is no limit explicitly.
 
     ## Version History
 
@@ -102,13 +104,16 @@ class CartPoleEnv(SMCEnv):
     schema = {
         "uncertainty_scale": Param("float", 1.0, "scale of Delta_f, Delta_g (-)", low=0.0, high=10.0, extra_choices=("random",)),
         "disturbance_scale": Param("float", 1.0, "scale of d(t) = sin t (-)", low=0.0, high=10.0, extra_choices=("random",)),
-        "track_limit": Param("float", None, "terminate when |x_c| exceeds it (m)", low=0.0, allow_none=True),
+        "track_limit": Param("float", None, "terminate when |x_c| exceeds it (m); math.inf = no limit", low=0.0,
+                             allow_none=True, inf_off=True),
     }
 
     def _configure(self) -> None:
         self._true = cp.CartPoleParams()
         self._nominal = cp.CartPoleParams()
         self.l_d = 1.1  # disturbance bound known to the controllers (paper)
+        lim = self.cfg["track_limit"]
+        self._track_limit = None if lim in (None, math.inf) else lim  # None: no limit
 
     def action_high(self):
         return (U_MAX,)
@@ -135,33 +140,23 @@ class CartPoleEnv(SMCEnv):
         return -self.dt * (e * e + 0.01 * un * un + 0.1 * du * du)
 
     def _termination(self, x, ref, xp):
-        fallen = xp.abs(x[0]) >= 0.5 * math.pi
-        lim = self.cfg["track_limit"]
+        fallen = xp.abs(x[0]) >= FALLEN
+        lim = self._track_limit
         if lim is not None:
             fallen = fallen | (xp.abs(x[2]) > lim)
         return fallen
 
     def _disturbance(self, t, x, u, ep, xp):
         """[D, Delta_f, Delta_g * u, d] (rad/s^2) at the info instant, with the applied u."""
-        th, thd, u0 = x[0], x[1], u[0]
-        dfv = ep.uncertainty_scale * cp.delta_f(th, thd, xp)
-        dgu = ep.uncertainty_scale * cp.delta_g(th, xp) * u0
-        d = ep.disturbance_scale * xp.sin(t)
-        return [dfv + dgu + d, dfv, dgu, d]
+        return cp.disturbance_terms(t, x[0], x[1], u[0], ep.uncertainty_scale, ep.disturbance_scale, xp)
 
     def _extra_info(self):
         return {"uncertainty_scale": self._ep.uncertainty_scale, "disturbance_scale": self._ep.disturbance_scale}
 
-    def _draw(self, fig):
-        ax = fig.add_subplot(1, 1, 1)
-        th, xc = self._x[0], self._x[2]
-        L = 2 * self._true.l
-        ax.plot([xc - 0.3, xc + 0.3, xc + 0.3, xc - 0.3, xc - 0.3], [-0.1, -0.1, 0.1, 0.1, -0.1], "k-")
-        ax.plot([xc, xc - L * math.sin(th)], [0.0, L * math.cos(th)], "b-", lw=4, label="pole")
-        thd = self._ref[0][0]
-        ax.plot([xc, xc - L * math.sin(thd)], [0.0, L * math.cos(thd)], "r--", lw=1, label="reference")
-        ax.set_xlim(xc - 1.5, xc + 1.5)
-        ax.set_ylim(-0.5, 1.5)
-        ax.set_aspect("equal")
-        ax.set_title(f"t = {self._t:.2f} s, theta = {th:+.3f} rad")
-        ax.legend(loc="upper right", fontsize=7)
+    def _draw(self, canvas):
+        """The cart and pole (side view), the reference pole, theta in deg (smc_gym.render)."""
+        from smc_gym.render import draw_cartpole
+
+        draw_cartpole(canvas, env_id=self.env_id, scenario=self.scenario.name, t=self._t, theta=self._x[0],
+                      theta_d=self._ref[0][0], x_c=self._x[2], u=self._u[0], u_max=U_MAX,
+                      pole_length=2 * self._true.l, hist=self._history)

@@ -91,7 +91,7 @@ class QuanserHoverEnv(SMCEnv):
     +-``voltage_limit``, the failed motor forced to 0 V after ``motor_off_time``, then the
     optional first-order lag ``motor_tau``. ``action_mode="voltage"``: ``Box(-24, 24, (4,))``,
     the motor voltages [V1 back, V2 right, V3 front, V4 left] (V) (Box +-1e6 V when
-    ``voltage_limit="none"``). In both modes ``info["control"]`` is the body torque (N m, 3
+    ``voltage_limit=math.inf``). In both modes ``info["control"]`` is the body torque (N m, 3
     values) that the *applied* voltages produce, and ``info["voltage"]`` the applied
     voltages (V, 4 values). Wrong shape, non-numeric, NaN or inf actions raise ``ValueError``.
 
@@ -157,15 +157,19 @@ class QuanserHoverEnv(SMCEnv):
     motor_off_time=None, mass_time=None, added_mass=0.115, pushes=None, push_mode=None,
     push_amplitude=(0.1, 0.1, 0.03), push_window=None, inertia_scale=None,
     disturbance_scale=None, gext_bias=(0, 0, 0), render_mode=None)``.
-    None means "the scenario's value" (or the ``variant``'s, for ``mass_matrix``,
-    ``actuator_constants``, ``voltage_limit``). ``variant="paper_literal"`` = printed M22 +
-    Table 1 constants + no voltage limit. Where the spec writes ``None`` for "off" (no
-    voltage limit, ideal angles, true rates) pass the string ``"none"``: here None always
-    means "not given".
+    None means "the scenario's value" for every argument (or the ``variant``'s, for
+    ``mass_matrix``, ``actuator_constants``, ``voltage_limit``; a setting that neither sets is
+    off: no motor lag, no motor failure, no added mass). ``variant="paper_literal"`` = printed
+    M22 + Table 1 constants + no voltage limit. ``math.inf`` turns a setting off where the
+    spec writes ``None`` for "off": ``voltage_limit=math.inf`` (no clip),
+    ``encoder_counts=math.inf`` (ideal angles), ``rate_filter_wc=math.inf`` (true rates),
+    ``motor_off_time=math.inf`` / ``mass_time=math.inf`` (never, also in a scenario that
+    sets them). The string ``"none"`` is a deprecated alias of ``math.inf``.
 
     ## Version History
 
-    * v0: initial release (spec quanser_hover.md).
+    * v0: initial release (spec quanser_hover.md). Off is ``math.inf`` (``"none"`` deprecated); same
+      trajectories.
     """
 
     env_id = "smc_gym/QuanserHover3DOF-v0"
@@ -190,16 +194,16 @@ class QuanserHoverEnv(SMCEnv):
         "variant": Param("choice", "reconstructed", "defaults of mass_matrix, actuator_constants, voltage_limit", choices=("reconstructed", "paper_literal")),
         "mass_matrix": Param("choice", None, "exact (Psi^T J Psi) or printed M22; None = variant's", choices=("exact", "printed"), allow_none=True),
         "actuator_constants": Param("choice", None, "Kf, Kt source; None = variant's", choices=("quanser_manual", "paper_table1"), allow_none=True),
-        "voltage_limit": Param("float", None, "motor voltage clip (V); 'none' = no clip; None = variant's", low=1e-9, allow_none=True, extra_choices=("none",)),
+        "voltage_limit": Param("float", None, "motor voltage clip (V); math.inf = no clip; None = variant's", low=1e-9, allow_none=True, inf_off=True),
         "yaw_sign": Param("choice", 1, "+1: front/back pair gives +tau_psi", choices=(1, -1)),
         "bias_voltage": Param("float", 0.0, "allocation bias: T_cmd = 4 Kf bias (V)", low=-1e3, high=1e3),
-        "encoder_counts": Param("int", 8192, "encoder counts per revolution; 'none' = ideal angles", low=1, extra_choices=("none",)),
-        "rate_filter_wc": Param("float", 50.0, "rate-estimate filter corner (rad/s); 'none' = true rates", low=1e-9, extra_choices=("none",)),
+        "encoder_counts": Param("int", 8192, "encoder counts per revolution; math.inf = ideal angles", low=1, inf_off=True),
+        "rate_filter_wc": Param("float", 50.0, "rate-estimate filter corner (rad/s); math.inf = true rates", low=1e-9, inf_off=True),
         "motor_tau": Param("float", None, "first-order motor lag (s); None = no lag", low=1e-9, allow_none=True),
         "failed_motor": Param("choice", 1, "motor disabled at motor_off_time (1 back, 2 right, 3 front, 4 left)", choices=(1, 2, 3, 4)),
-        "motor_off_time": Param("float", None, "failed_motor gives 0 V for t_k >= this (s); None = never", low=0.0, allow_none=True),
+        "motor_off_time": Param("float", None, "failed_motor gives 0 V for t_k >= this (s); math.inf = never", low=0.0, allow_none=True, inf_off=True),
         "added_mass": Param("float", 0.115, "point mass at the front motor tip (kg)", low=0.0, high=10.0),
-        "mass_time": Param("float", None, "the added mass is attached for t_k >= this (s); None = never", low=0.0, allow_none=True),
+        "mass_time": Param("float", None, "the added mass is attached for t_k >= this (s); math.inf = never", low=0.0, allow_none=True, inf_off=True),
         "pushes": Param("bool", False, "half-sine manual pushes (spec 4.4)"),
         "push_mode": Param("choice", "fixed", "fixed train of spec 4.4 or random per episode", choices=("fixed", "random")),
         "push_amplitude": Param("vector", (0.10, 0.10, 0.03), "pulse amplitudes roll, pitch, yaw (N m)", low=0.0, length=3),
@@ -218,8 +222,9 @@ class QuanserHoverEnv(SMCEnv):
         ac = c["actuator_constants"] or ("paper_table1" if literal else "quanser_manual")
         vl = c["voltage_limit"]
         if vl is None:
-            vl = "none" if literal else hv.V_RATING
-        self.mass_matrix_mode, self.actuator_constants, self.voltage_limit = mm, ac, (None if vl == "none" else float(vl))
+            vl = math.inf if literal else hv.V_RATING
+        # internally None = off (no clip, ideal angles, true rates, never)
+        self.mass_matrix_mode, self.actuator_constants, self.voltage_limit = mm, ac, (None if vl == math.inf else float(vl))
         kf, kt = (hv.KF_MANUAL, hv.KT_MANUAL) if ac == "quanser_manual" else (hv.KF_TABLE1, hv.KT_TABLE1)
         self._nominal = hv.HoverParams(
             Kf=kf, Kt=kt, yaw_sign=float(c["yaw_sign"]), m22_printed=1.0 if mm == "printed" else 0.0,
@@ -228,8 +233,8 @@ class QuanserHoverEnv(SMCEnv):
         self._true = self._nominal  # the actuators are known; J is scaled per episode
         p = self._nominal
         self._T_cmd = 4.0 * p.Kf * p.bias_voltage
-        self._q = None if c["encoder_counts"] == "none" else 2.0 * math.pi / c["encoder_counts"]
-        self._a_rate = None if c["rate_filter_wc"] == "none" else math.exp(-c["rate_filter_wc"] * self.dt)
+        self._q = None if c["encoder_counts"] == math.inf else 2.0 * math.pi / c["encoder_counts"]
+        self._a_rate = None if c["rate_filter_wc"] == math.inf else math.exp(-c["rate_filter_wc"] * self.dt)
         self._lag = None if c["motor_tau"] is None else 1.0 - math.exp(-self.dt / c["motor_tau"])
         self._failed = int(c["failed_motor"]) - 1
         ma, l = c["added_mass"], p.l
@@ -237,8 +242,8 @@ class QuanserHoverEnv(SMCEnv):
         self._magl = ma * p.g * l  # its gravity torque scale (N m)
         self._half = 0.5 * self.dt  # events switch on at the first t_k >= t_event - dt/2
         self._torque_mode = c["action_mode"] == "torque"
-        self._t_off = None if c["motor_off_time"] is None else c["motor_off_time"] - self._half
-        self._t_mass = None if c["mass_time"] is None else c["mass_time"] - self._half
+        self._t_off = None if c["motor_off_time"] in (None, math.inf) else c["motor_off_time"] - self._half
+        self._t_mass = None if c["mass_time"] in (None, math.inf) else c["mass_time"] - self._half
         self._no_ext = not c["pushes"] and not any(c["gext_bias"])
         if self.cfg["push_window"][0] > self.cfg["push_window"][1]:
             raise ConfigError(f"{self.env_id}: push_window must be (a, b) with a <= b, got {self.cfg['push_window']}")
@@ -307,12 +312,8 @@ class QuanserHoverEnv(SMCEnv):
                                                   ep.push_yaw) if push else ((),) * 6))
 
     def _deriv_fn(self, ep, xp):
-        plant, q = hv.plant_deriv, self._plant_constants(ep)
-
-        def f(t, x, u):  # u: the PlantInput of _actuate (torques + the step's mass decision)
-            return plant(t, x, u, u.mass_on, q, xp)
-
-        return f
+        # u: the PlantInput of _actuate (torques + the step's mass decision)
+        return hv.PlantRHS(self._plant_constants(ep), xp).f
 
     def _make_stepper(self, ep):
         if not self.jit:
@@ -422,3 +423,14 @@ class QuanserHoverEnv(SMCEnv):
             "inertia_scale": self._ep.inertia_scale,
             "disturbance_scale": self._ep.disturbance_scale,
         }
+
+    def _draw(self, canvas):
+        """The hover frame on its pivot in 3-D at its attitude and the reference's (dashed,
+        front motor vermillion), roll/pitch/yaw in deg over time (smc_gym.render)."""
+        from smc_gym.render import draw_attitude
+
+        ev = self._extra_info()  # the info flags of the events (reads the state, draws nothing)
+        events = [f"motor {self.cfg['failed_motor']} off"] if ev.get("motor_failed") else []
+        events += ["added mass on"] if ev.get("mass_attached") else []
+        draw_attitude(canvas, "hover", env_id=self.env_id, scenario=self.scenario.name, t=self._t, angles=self._x[:3],
+                      refs=self._ref[0], hist=self._history, idx=self.position_index, extra=", ".join(events))

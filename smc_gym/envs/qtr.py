@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
 
 from smc_gym.backend import SCALAR
 from smc_gym.config import Param
@@ -12,7 +11,7 @@ from smc_gym.dynamics import qtr as qd
 from smc_gym.envs.base import SMCEnv
 
 DEG = math.pi / 180.0
-NO_CLIP_BOUND = 1.0e4  # action Box (N m) with torque_limit=None: finite, never reached (peak ~1.7 kN m)
+NO_CLIP_BOUND = 1.0e4  # action Box (N m) with torque_limit=math.inf: finite, never reached (peak ~1.7 kN m)
 INERTIA_RANGE = (0.88, 1.12)  # inertia_scale="random": one factor per entry per episode
 DS_RANGE = (0.0, 2.0)  # disturbance_scale="random"
 FILTER_WC = 50.0  # measurement filter 50 / (s + 50) (rad/s), paper section 7
@@ -50,7 +49,7 @@ class QTRAttitudeEnv(SMCEnv):
 
     ``Box(-50, 50, (3,), float64)``: rolling, pitching, yawing moments [L, M, N] (N m) about
     body x (forward), y (right), z (down). Finite actions outside the Box are clipped (the
-    clip is the actuator limit ``torque_limit``); with ``torque_limit=None`` the Box is
+    clip is the actuator limit ``torque_limit``); with ``torque_limit=math.inf`` the Box is
     +-1e4 N m (finite so that samplers and wrappers work; never reached). Wrong shape,
     non-numeric, NaN or inf raise ``ValueError``.
 
@@ -111,17 +110,19 @@ class QTRAttitudeEnv(SMCEnv):
     ``gym.make("smc_gym/QTRAttitude-v0", scenario="qtr_step", dt=0.001, duration=None,
     variant=None, dynamics=None, inertia_scale=None, disturbance_scale=None,
     disturbance_entry=None, noise_std_deg=None, measurement_filter=None,
-    torque_limit=50.0, render_mode=None)``. None means "the scenario's value" (defaults of
-    the paper scenario: variant "reconstructed", inertia 1.12, disturbance 1.0, entry
-    "torque", noise 0.05 deg, filter on). ``dynamics=None`` follows ``variant``
-    ("paper_literal" -> "printed", else "rigid_body"); an explicit ``dynamics`` wins.
-    ``torque_limit=None`` removes the clip (Box +-1e4 N m). Scenarios: ``qtr_step``
-    (default), ``qtr_step_paper_scale``, ``qtr_step_clean``, ``qtr_random_steps``,
-    ``qtr_train``.
+    torque_limit=None, render_mode=None)``. None means "the scenario's value" for every
+    argument (defaults of the paper scenario: variant "reconstructed", inertia 1.12,
+    disturbance 1.0, entry "torque", noise 0.05 deg, filter on, torque limit 50 N m).
+    ``dynamics=None`` follows ``variant`` ("paper_literal" -> "printed", else "rigid_body");
+    an explicit ``dynamics`` wins. ``torque_limit=math.inf`` removes the clip (Box +-1e4 N m;
+    the string ``"none"`` is a deprecated alias; ``torque_limit=None`` no longer removes it).
+    Scenarios: ``qtr_step`` (default), ``qtr_step_paper_scale``, ``qtr_step_clean``,
+    ``qtr_random_steps``, ``qtr_train``.
 
     ## Version History
 
-    * v0: initial release (spec qtr_attitude.md).
+    * v0: initial release (spec qtr_attitude.md). ``torque_limit=None`` now means the scenario's
+      value; no clip is ``math.inf`` (``"none"`` deprecated); same default trajectories.
     """
 
     env_id = "smc_gym/QTRAttitude-v0"
@@ -152,16 +153,9 @@ class QTRAttitudeEnv(SMCEnv):
         "disturbance_entry": Param("choice", "torque", "where Delta M enters", choices=("torque", "acceleration")),
         "noise_std_deg": Param("float", 0.05, "angle measurement noise std (deg)", low=0.0, high=10.0),
         "measurement_filter": Param("bool", True, "apply the 50/(s+50) filter to the measured angles"),
-        # an explicit torque_limit=None is mapped to "none" in __init__ (the settings resolver
-        # reads None as "not given")
-        "torque_limit": Param("float", 50.0, "per-axis torque clip (N m); None = no clip",
-                              low=1e-6, high=NO_CLIP_BOUND, extra_choices=("none",)),
+        "torque_limit": Param("float", 50.0, "per-axis torque clip (N m); math.inf = no clip",
+                              low=1e-6, high=NO_CLIP_BOUND, inf_off=True),
     }
-
-    def __init__(self, scenario=None, **kwargs: Any) -> None:
-        if "torque_limit" in kwargs and kwargs["torque_limit"] is None:
-            kwargs["torque_limit"] = "none"
-        super().__init__(scenario, **kwargs)
 
     # ------------------------------------------------------------------------------ hooks
     def _configure(self) -> None:
@@ -172,7 +166,7 @@ class QTRAttitudeEnv(SMCEnv):
         self.dynamics = form
         self._nominal = qd.QTRParams(form=form)
         self._nom_model = self._nominal.model
-        self.torque_limit = None if c["torque_limit"] == "none" else c["torque_limit"]
+        self.torque_limit = None if c["torque_limit"] == math.inf else c["torque_limit"]  # None: no clip
         self._a = math.exp(-FILTER_WC * self.dt) if c["measurement_filter"] else 0.0
         self._sd = c["noise_std_deg"] * DEG
         self._torque_entry = c["disturbance_entry"] == "torque"
@@ -200,14 +194,8 @@ class QTRAttitudeEnv(SMCEnv):
         return qd.model_of(n.Ixx * s[0], n.Iyy * s[1], n.Izz * s[2], n.Ixz * s[3], n.form)
 
     def _deriv_fn(self, ep, xp):
-        m = self._true_model(ep)
         ds, da = self._scales(ep)
-        rhs = qd.rhs
-
-        def f(t, x, u):
-            return rhs(t, x, u, m, ds, da, xp)
-
-        return f
+        return qd.QTRRHS(self._true_model(ep), ds, da, xp).f
 
     def _init_aux(self, x, ep, noise, xp):
         # y_(-1) = initial angle, then one filter update with the noisy angle at t_0
@@ -259,3 +247,12 @@ class QTRAttitudeEnv(SMCEnv):
 
     def _extra_info(self):
         return {"inertia_scale": self._ep.inertia_scale, "disturbance_scale": self._ep.disturbance_scale}
+
+    def _draw(self, canvas):
+        """The tilt-rotor in 3-D at its attitude and the reference's (dashed), roll/pitch/yaw in
+        deg over time (smc_gym.render)."""
+        from smc_gym.render import draw_attitude
+
+        x = self._x
+        draw_attitude(canvas, "qtr", env_id=self.env_id, scenario=self.scenario.name, t=self._t,
+                      angles=(x[0], x[2], x[4]), refs=self._ref[0], hist=self._history, idx=self.position_index)

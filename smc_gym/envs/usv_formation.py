@@ -7,7 +7,6 @@ Import it PettingZoo-style: ``from smc_gym.envs import usv_formation_v0`` and ca
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -29,79 +28,28 @@ from smc_gym.config import (
 from smc_gym.dynamics import usv as dyn
 from smc_gym.dynamics.integrators import rk4
 from smc_gym.envs.base import validate_action
-from smc_gym.envs.rendering import MatplotlibRenderer
+from smc_gym.envs.step import NON_FINITE, EpisodeStep, divergence
+from smc_gym.envs.usv_task import (  # noqa: F401 - re-exported: the env card's constants and facts
+    DS_RANGE,
+    EFFORT_WEIGHT,
+    INFO_ARRAYS,
+    OWN,
+    SLOT,
+    STATE_BOUNDS,
+    TAU_MAX,
+    Z_SCALE,
+    FormationTask,
+    USVEpisode,
+    USVNominal,
+    measured_accel,
+    obs_size,
+)
 from smc_gym.errors import ConfigError, InvalidActionError
+from smc_gym.render import RealTimeMetadata
 from smc_gym.scenarios import Scenario, resolve_scenario
 
-TAU_MAX = (2500.0, 2500.0, 1000.0)  # actuator limits |tau_u|, |tau_v| (N), |tau_r| (N m), spec 4 [C]
-DS_RANGE = (0.0, 2.0)  # disturbance_scale="random" draws from here
-Z_SCALE = (1.0, 1.0, 0.2)  # reward normalisation of z_i (m, m, rad) [C]
-EFFORT_WEIGHT = 0.01  # reward weight of sum_c (tau_c / tau_max_c)^2 [C]
-STATE_BOUNDS = (1e5, 1e5, 1e6, 1e3, 1e3, 1e3)  # |x_i| above this -> diverged
 
-# observation layout (per agent), see the env card
-OWN = 9  # eta_i (3), etadot_i (3), a_i (3)
-SLOT = 12  # present, is_leader, w_ij, eta_j + E_ij (3), etadot_j (3), a_j (3)
-# per-agent info arrays and their sizes, in the order of the one buffer that holds them
-INFO_ARRAYS = (("state", 6), ("reference", 3), ("formation_error", 3), ("control", 3), ("disturbance", 6),
-               ("acceleration", 3))
-
-
-@dataclass(frozen=True)
-class USVEpisode:
-    """The episode's true parameters."""
-
-    disturbance_scale: float  # multiplies tau_w and Deltad (-)
-    deltad_mode: int  # 0 off, 1 vector, 2 diag-matrix
-
-
-@dataclass(frozen=True)
-class USVNominal:
-    """What a follower's controller may know besides its observation (spec section 6).
-
-    ``params``: the nominal vessel model (identical for every follower). ``neighbours[i]``:
-    the in-neighbour nodes of follower i in slot order (0 = leader L, j = follower j), with
-    the normalised weights ``weights[i]`` (w_ij = a_ij / d_i). ``offsets[i]``: E_(i+1)L.
-    """
-
-    params: dyn.USVParams
-    agents: tuple[str, ...]
-    adjacency: tuple[tuple[float, ...], ...]
-    offsets: tuple[tuple[float, ...], ...]
-    neighbours: tuple[tuple[int, ...], ...]
-    weights: tuple[tuple[float, ...], ...]
-    max_in_degree: int
-    obs_size: int
-    tau_max: tuple[float, float, float] = TAU_MAX
-
-    @property
-    def n_followers(self) -> int:
-        return len(self.agents)
-
-    def index(self, agent: str) -> int:
-        if agent not in self.agents:
-            raise KeyError(f"unknown agent {agent!r}; agents: {list(self.agents)}")
-        return self.agents.index(agent)
-
-    # observation indices of one agent (0-based inside its own observation)
-    @staticmethod
-    def slot_base(k: int) -> int:
-        return OWN + SLOT * k
-
-    @property
-    def jerk_index(self) -> int:
-        return OWN + SLOT * self.max_in_degree
-
-    @property
-    def time_index(self) -> int:
-        return OWN + SLOT * self.max_in_degree + 3
-
-
-def _obs_size(d_max: int) -> int:
-    return OWN + SLOT * d_max + 4
-
-
-class USVFormationParallelEnv(ParallelEnv):
+class USVFormationParallelEnv(EpisodeStep, ParallelEnv):
     """## Description
 
     Leader-follower formation of fully actuated unmanned surface vehicles, after D. Wang, M.
@@ -218,12 +166,12 @@ class USVFormationParallelEnv(ParallelEnv):
     * v0: initial release (spec usv_formation.md).
     """
 
-    metadata: ClassVar[dict] = {
+    # render_fps = 1 / dt (one frame per step plays in real time; smc_gym.render.RealTimeMetadata)
+    metadata: ClassVar[dict] = RealTimeMetadata({
         "name": "usv_formation_v0",
         "render_modes": ["human", "rgb_array"],
-        "render_fps": 25,
         "is_parallelizable": True,
-    }
+    })
     env_id: ClassVar[str] = "usv_formation_v0"
     plant: ClassVar[str] = "usv"
     default_dt: ClassVar[float] = 0.01
@@ -269,43 +217,28 @@ class USVFormationParallelEnv(ParallelEnv):
         self.possible_agents = [f"usv_{i + 1}" for i in range(n)]
         self.agents: list[str] = []
         adj = sc.adjacency
-        neigh, weights = [], []
-        for i in range(1, n + 1):
-            js = tuple(j for j in range(n + 1) if adj[i][j] > 0.0)
-            d = sum(adj[i][j] for j in js)
-            neigh.append(js)
-            weights.append(tuple(adj[i][j] / d for j in js))
-        d_max = max(len(js) for js in neigh)
-        self._neigh = neigh
-        self._weights = weights
+        self.task = task = FormationTask(adj, sc.offsets)  # graph, observation, z, reward (written once)
         self._offsets = sc.offsets
-        # each agent's observation slots, fixed by the graph: (node j, w_ij, E_ij, is_leader),
-        # E_ij = E_iL - E_jL (E_iL for the leader), and the zero padding of its unused slots
-        self._plan = []
-        for i in range(n):
-            e_i = sc.offsets[i]
-            self._plan.append(tuple(
-                (j, w, tuple(e_i) if j == 0 else tuple(e_i[c] - sc.offsets[j - 1][c] for c in range(3)),
-                 1.0 if j == 0 else 0.0)
-                for j, w in zip(neigh[i], weights[i])))
-        self._pad = [[0.0] * (SLOT * (d_max - len(js))) for js in neigh]
+        self._consts = task.constants()
+        d_max = task.max_in_degree
         self.nominal = USVNominal(
-            dyn.USVParams(), tuple(self.possible_agents), adj, sc.offsets, tuple(neigh), tuple(weights),
-            d_max, _obs_size(d_max),
+            dyn.USVParams(), tuple(self.possible_agents), adj, sc.offsets, task.neighbours, task.weights,
+            d_max, task.obs_size,
         )
         self._true = dyn.USVParams()
+        self._bound_list = STATE_BOUNDS * n  # |x| above this ends the episode (every follower's entries)
         high = np.array(TAU_MAX, dtype=np.float64)
         self._act_low, self._act_high = -high, high
         self._action_spaces = {a: spaces.Box(-high, high, dtype=np.float64) for a in self.possible_agents}
         self._obs_spaces = {
-            a: spaces.Box(-np.inf, np.inf, shape=(_obs_size(d_max),), dtype=np.float64) for a in self.possible_agents
+            a: spaces.Box(-np.inf, np.inf, shape=(task.obs_size,), dtype=np.float64) for a in self.possible_agents
         }
         self.state_space = spaces.Box(-np.inf, np.inf, shape=(9 * n + 10,), dtype=np.float64)
         self.np_random, self.np_random_seed = seeding.np_random(None)
         self._seeded = False
         self._x: list[list[float]] = []
         self._history: list | None = None
-        self._renderer: MatplotlibRenderer | None = None
+        self._renderer: Any = None  # smc_gym.render.Renderer, made at the first render()
 
     # ------------------------------------------------------------------------- spaces
     def observation_space(self, agent: str) -> spaces.Box:
@@ -331,8 +264,7 @@ class USVFormationParallelEnv(ParallelEnv):
 
     def _measure_acc(self, t: float, x: list, u: list) -> list:
         """a_i = etaddot_i at (t, x) under the applied u (true acceleration, spec 6)."""
-        xd = self._f(t, x, u)
-        return dyn.accel(math.cos(x[2]), math.sin(x[2]), (xd[3], xd[4], xd[5]), (x[3], x[4], x[5]))
+        return measured_accel(self._f, t, x, u, SCALAR)
 
     # ----------------------------------------------------------------------------- API
     def reset(self, seed: int | None = None, options: dict | None = None):
@@ -393,52 +325,55 @@ class USVFormationParallelEnv(ParallelEnv):
         [tau_u, tau_v, tau_r] per follower in ``possible_agents`` order (the single-agent view
         validates its stacked action once and calls this directly).
 
-        Returns ``(obs, rewards, terminated, truncated, infos)``: every agent's observation in
-        one fresh flat array (agent order), the rewards as a list, the flags shared by all
-        agents and the per-agent info dicts (:meth:`_infos`)."""
-        t0 = self._t
-        self._k += 1
-        t1 = self._k * self.dt
+        Returns ``(obs, rewards, terminated, truncated, infos)``: all agents' observations in
+        one fresh flat array, the rewards as a list, the shared flags, the per-agent infos.
+        The protocol is :class:`smc_gym.envs.step.EpisodeStep`'s; its plant parts follow."""
+        return self._protocol_step(us, self._t)
+
+    def _integrate(self, t0, us, _):
+        t1 = (self._k + 1) * self.dt
         if self._stepper is not None:  # compiled, same floats and checks
             x_new, acc, reason = self._stepper(t0, t1, self._x, us)
-        else:
-            cache = getattr(self._f, "cache", None)
-            if cache is not None:
-                cache.clear()  # tau_w at this step's stage times, shared by the followers
-            x_new = [rk4(self._f, t0, x, u, self.dt, self.substeps) for x, u in zip(self._x, us)]
-            reason = None
-            if not all(math.isfinite(v) for x in x_new for v in x):
-                reason = "non_finite"
-            elif any(abs(v) > b for x in x_new for v, b in zip(x, STATE_BOUNDS)):
-                reason = "state_bounds"
-            if reason is None:
-                acc = [self._measure_acc(t1, x, u) for x, u in zip(x_new, us)]
-                if not all(math.isfinite(v) for a in acc for v in a):
-                    reason = "non_finite"
-        if reason is not None:
-            # keep the last finite state and observations; every agent is done
-            self._u = us
-            self._t = t1
-            infos = self._infos()
-            for inf in infos.values():
-                inf["diverged"] = True
-                inf["termination"] = reason
-            self.agents = []
-            return self._last_obs.copy(), [0.0] * self.n_followers, True, False, infos
+            return x_new, reason, acc
+        cache = getattr(self._f, "cache", None)
+        if cache is not None:
+            cache.clear()  # tau_w at this step's stage times, shared by the followers
+        x_new = [rk4(self._f, t0, x, u, self.dt, self.substeps) for x, u in zip(self._x, us)]
+        reason = divergence([v for x in x_new for v in x], self._bound_list)
+        acc = None
+        if reason is None:
+            acc = [self._measure_acc(t1, x, u) for x, u in zip(x_new, us)]
+            if not all(math.isfinite(v) for a in acc for v in a):
+                reason = NON_FINITE
+        return x_new, reason, acc
+
+    def _diverged_info(self, us, t1) -> dict:
+        self._u = us
+        self._t = t1
+        return self._infos()
+
+    def _commit(self, x_new, us, t1, acc):
         self._x, self._u, self._acc, self._t = x_new, us, acc, t1
         self._update_leader()
         obs = self._observations()
         self._last_obs = obs
-        rewards = self._rewards()
-        truncated = self._k >= self.max_steps
-        infos = self._infos()
-        if truncated:
-            self.agents = []
-        if self._history is not None:
-            self._history.append(self._snapshot())
-            if self.render_mode == "human":
-                self.render()
-        return obs.copy(), rewards, False, truncated, infos
+        return obs.copy(), self._rewards(), False
+
+    def _end_episode(self) -> None:
+        self.agents = []
+
+    @staticmethod
+    def _mark_diverged(infos: dict, reason: str) -> None:
+        for inf in infos.values():
+            inf["diverged"] = True
+            inf["termination"] = reason
+
+    _diverged_reward = property(lambda self: [0.0] * self.n_followers)
+
+    def _record(self) -> None:
+        self._history.append(self._snapshot())
+        if self.render_mode == "human":
+            self.render()
 
     def _check_actions(self, actions: Any) -> list[list[float]]:
         if not isinstance(actions, dict):
@@ -470,45 +405,13 @@ class USVFormationParallelEnv(ParallelEnv):
 
     def _observations(self) -> np.ndarray:
         """Every agent's observation at t_k in one flat array (agent order; layout in the
-        class docstring), and each z_i (spec 2) into ``self._z``."""
-        lead = self._lead
-        nodes = [lead[:3]]  # (eta, etadot, a) of node j: 0 = the leader, j = follower j
-        for x, a in zip(self._x, self._acc):
-            c, s = math.cos(x[2]), math.sin(x[2])
-            nodes.append((x[:3], [c * x[3] - s * x[4], s * x[3] + c * x[4], x[5]], a))
-        tail = [*lead[3], self._t]
-        flat: list = []
-        zs = []
-        for i, plan in enumerate(self._plan):
-            eta, etad, a = nodes[i + 1]
-            flat += eta
-            flat += etad
-            flat += a
-            z0, z1, z2 = eta
-            for j, w, e, is_leader in plan:
-                eta_j, etad_j, a_j = nodes[j]
-                p0, p1, p2 = eta_j[0] + e[0], eta_j[1] + e[1], eta_j[2] + e[2]
-                z0, z1, z2 = z0 - w * p0, z1 - w * p1, z2 - w * p2
-                flat += (1.0, is_leader, w, p0, p1, p2)
-                flat += etad_j
-                flat += a_j
-            flat += self._pad[i]
-            flat += tail
-            zs.append([z0, z1, z2])
-        self._z = zs
+        class docstring), and each z_i (spec 2) into ``self._z`` (:meth:`FormationTask.observe`)."""
+        flat, self._z = self.task.observe(self._x, self._acc, self._lead, self._t, self._consts, SCALAR)
         return np.array(flat, dtype=np.float64)
 
     def _rewards(self) -> list:
         """Per agent: -dt [sum_c (z_c / zs_c)^2 + 0.01 sum_c (tau_c / tau_max_c)^2] (class docstring)."""
-        s0, s1, s2 = Z_SCALE
-        h0, h1, h2 = TAU_MAX
-        dt = self.dt
-        out = []
-        for z, u in zip(self._z, self._u):
-            ez = (z[0] / s0) ** 2 + (z[1] / s1) ** 2 + (z[2] / s2) ** 2
-            eu = (u[0] / h0) ** 2 + (u[1] / h1) ** 2 + (u[2] / h2) ** 2
-            out.append(float(-dt * (ez + EFFORT_WEIGHT * eu)))
-        return out
+        return self.task.rewards(self._z, self._u, self.dt)
 
     def _infos(self) -> dict:
         """Per-agent info dicts. Their arrays (:data:`INFO_ARRAYS`) are views of one fresh
@@ -549,6 +452,8 @@ class USVFormationParallelEnv(ParallelEnv):
             out[agent] = inf
         return out
 
+    _info = _infos  # the protocol's name for the info of a step
+
     def state(self) -> np.ndarray:
         """Global view: [eta_i, nu_i] per follower (6 N), z_i (3 N), eta_L, etadot_L, etaddot_L, t."""
         if not self._x:
@@ -562,39 +467,25 @@ class USVFormationParallelEnv(ParallelEnv):
         return (self._t, [list(x[:3]) for x in self._x], list(self._lead[0]))
 
     def render(self):
+        """The current frame (``render_mode="rgb_array"``: uint8 (400, 640, 3)), drawn by
+        :mod:`smc_gym.render` from the state and history; it changes nothing.
+        ``metadata["render_fps"]`` = 1 / dt: a video of one frame per step is real time."""
         if self.render_mode is None:
             gym.logger.warn(f"{self.env_id}: render() called without render_mode; pass render_mode='rgb_array'")
             return None
         if self._renderer is None:
-            self._renderer = MatplotlibRenderer(self.render_mode, figsize=(5.6, 5.6))
-        return self._renderer.render(self._draw)
+            from smc_gym.render import Renderer
 
-    def _draw(self, fig) -> None:
-        ax = fig.add_subplot(1, 1, 1)
-        hist = self._history or []
-        n = self.n_followers
-        colors = [f"C{i % 10}" for i in range(n)]
-        lead = np.array([h[2] for h in hist]) if hist else np.zeros((0, 3))
-        # north-east plane: east on the horizontal axis, north up
-        if len(lead):
-            ax.plot(lead[:, 1], lead[:, 0], "k--", lw=1, label="leader L")
-        for i in range(n):
-            p = np.array([h[1][i] for h in hist]) if hist else np.zeros((0, 3))
-            if len(p):
-                ax.plot(p[:, 1], p[:, 0], "-", color=colors[i], lw=1.2, label=self.possible_agents[i])
-        eta_l = self._lead[0]
-        ax.plot([eta_l[1]], [eta_l[0]], "k^", ms=8)
-        ax.quiver([eta_l[1]], [eta_l[0]], [math.sin(eta_l[2])], [math.cos(eta_l[2])], color="k", scale=12)
-        for i, x in enumerate(self._x):
-            slot = [eta_l[c] + self._offsets[i][c] for c in range(3)]
-            ax.plot([slot[1]], [slot[0]], "o", mfc="none", color=colors[i], ms=10)
-            ax.plot([x[1]], [x[0]], "s", color=colors[i], ms=6)
-            ax.quiver([x[1]], [x[0]], [math.sin(x[2])], [math.cos(x[2])], color=colors[i], scale=12)
-        ax.set_xlabel("east y [m]")
-        ax.set_ylabel("north x [m]")
-        ax.set_aspect("equal", adjustable="datalim")
-        ax.set_title(f"t = {self._t:.2f} s  (o: desired slots)")
-        ax.legend(loc="upper right", fontsize=7)
+            self._renderer = Renderer(self.render_mode)
+        return self._renderer.frame(self._draw)
+
+    def _draw(self, canvas) -> None:
+        """The vessels as hulls in the north-east plane with the leader, the desired slots and
+        trails; each follower's distance to its slot and heading error over time."""
+        from smc_gym.render import draw_usv
+
+        draw_usv(canvas, env_id=self.env_id, scenario=self.scenario.name, t=self._t, positions=[x[:3] for x in self._x],
+                 leader=self._lead[0], offsets=self._offsets, hist=self._history, names=self.possible_agents)
 
     def close(self) -> None:
         if self._renderer is not None:

@@ -11,6 +11,7 @@ from gymnasium import spaces
 from smc_gym.envs.base import action_list
 from smc_gym.envs.usv_formation import INFO_ARRAYS, USVFormationParallelEnv
 from smc_gym.errors import InvalidActionError
+from smc_gym.render import RealTimeMetadata
 
 
 class USVFormationGymEnv(gym.Env):
@@ -60,7 +61,9 @@ class USVFormationGymEnv(gym.Env):
     * v0: initial release (spec usv_formation.md).
     """
 
-    metadata: ClassVar[dict] = {"render_modes": ["human", "rgb_array"], "render_fps": 25}
+    # render_fps = 1 / dt of the parallel env (one frame per step plays in real time)
+    metadata: ClassVar[dict] = RealTimeMetadata({"render_modes": ["human", "rgb_array"]}, dt_attr="par.dt",
+                                                default_dt=USVFormationParallelEnv.default_dt)
     env_id: ClassVar[str] = "smc_gym/USVFormation-v0"
 
     def __init__(self, scenario=None, *, render_mode: str | None = None, **kwargs: Any) -> None:

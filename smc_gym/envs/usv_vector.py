@@ -10,9 +10,9 @@ One copy of the equations: the plant is :func:`smc_gym.dynamics.usv.make_rhs` wi
 ``xp = tp = ARRAY`` (no memo: the envs' times differ after an autoreset) and the measured
 acceleration :func:`smc_gym.dynamics.usv.accel`, evaluated on state components of shape
 (n, N) (n followers, N envs); the times (N,) and the disturbance scales (N,) broadcast over
-the followers, so tau_w(t) is evaluated once per env and stage. The observation, reward and
-info formulas are those of :mod:`smc_gym.envs.usv_formation`, written over (3, N) blocks in
-the same order of operations; a test checks N vector envs against N single envs to 1e-12.
+the followers, so tau_w(t) is evaluated once per env and stage. The observation, formation-error and reward
+functions are those of :mod:`smc_gym.envs.usv_task` (the ones the parallel env uses), evaluated
+on (N,) components; a test checks N vector envs against N single envs to 1e-12.
 
 Randomness per env, as in the single env: env i is seeded with ``seed + i`` and draws, at
 every (auto)reset from its own generator, the scenario's initial state, the leader, then the
@@ -48,22 +48,15 @@ from gymnasium.vector.utils import batch_space
 from smc_gym.backend import ARRAY, SCALAR
 from smc_gym.dynamics import usv as dyn
 from smc_gym.dynamics.integrators import rk4
-from smc_gym.envs.usv_formation import (
-    DS_RANGE,
-    EFFORT_WEIGHT,
-    OWN,
-    SLOT,
-    STATE_BOUNDS,
-    TAU_MAX,
-    Z_SCALE,
-)
+from smc_gym.envs.step import BatchStep
 from smc_gym.envs.usv_single import USVFormationGymEnv
+from smc_gym.envs.usv_task import DS_RANGE, STATE_BOUNDS, measured_accel
 from smc_gym.envs.vector import same_step
 from smc_gym.errors import InvalidActionError
 from smc_gym.scenarios import set_index, stack
 
 
-class USVFormationVectorEnv(VectorEnv):
+class USVFormationVectorEnv(BatchStep, VectorEnv):
     """N USV formation envs (single-agent view) stepped together; see the module docstring.
 
     Action (N, 3 n): row i is env i's [tau_1, ..., tau_n] (body frame, N, N, N m), clipped to
@@ -89,7 +82,7 @@ class USVFormationVectorEnv(VectorEnv):
         self.dt, self.max_steps, self.substeps = par.dt, par.max_steps, par.substeps
         self.duration, self.scenario, self.cfg = par.duration, par.scenario, par.cfg
         self.agents = list(self.proto.agents)
-        self.n_followers = n = self.proto.n_followers
+        self.n_followers = self.proto.n_followers
         self.position_index = self.proto.position_index
         self.n_obs = self.proto.n_obs
         self.single_observation_space = self.proto.observation_space
@@ -98,30 +91,11 @@ class USVFormationVectorEnv(VectorEnv):
         self.action_space = batch_space(self.single_action_space, N)
         self._low, self._high = self.proto._act_low, self.proto._act_high
 
-        # the graph as data: per follower, (node j, w_ij, E_ij column) in slot order
-        offs = par._offsets
-        self._slots = []
-        for i in range(n):
-            e_i = offs[i]
-            row = []
-            for j, w in zip(par._neigh[i], par._weights[i]):
-                e_ij = e_i if j == 0 else [e_i[c] - offs[j - 1][c] for c in range(3)]
-                row.append((j, w, np.array(e_ij, dtype=np.float64)[:, None]))
-            self._slots.append(row)
-        self._offs_b = np.array(offs, dtype=np.float64).T[:, :, None]  # E_iL as (3, n, 1)
-        # observation template (rows = observation entries of all followers, columns = envs):
-        # the presence flags and weights are constant, unused slots stay zero
-        n_obs, d_max = self.n_obs, par.nominal.max_in_degree
-        self._template = np.zeros((n * n_obs, N))
-        for i, row in enumerate(self._slots):
-            for k, (j, w, _) in enumerate(row):
-                b = i * n_obs + OWN + SLOT * k
-                self._template[b] = 1.0
-                self._template[b + 1] = 1.0 if j == 0 else 0.0
-                self._template[b + 2] = w
-        self._jerk_row = OWN + SLOT * d_max
-        self._zs = np.array(Z_SCALE)[:, None]
-        self._tmax = np.array(TAU_MAX)[:, None]
+        # the task (observation, z, reward) is the parallel env's, evaluated on (N,) components;
+        # its constant entries (slot headers, padding) as (N,) rows: the observation is one array call
+        self.task = par.task
+        self._consts = self.task.constants(lambda v: np.full(N, v))
+        self._offs_b = np.array(par._offsets, dtype=np.float64).T[:, :, None]  # E_iL as (3, n, 1)
         self._bounds = np.array(STATE_BOUNDS)[:, None, None]
         self._dmode = dyn.deltad_mode_code(self.cfg["deltaD_mode"])
         self._ds = np.zeros(N)  # disturbance scale per env; the rhs closure reads it in place
@@ -202,7 +176,7 @@ class USVFormationVectorEnv(VectorEnv):
         t = np.where(mask, 0.0, self._t)
         with np.errstate(all="ignore"):
             acc = self._measure(k, t, x, u)
-        self._commit(mask, x, u, acc, k, t)
+        self._commit_masked(mask, x, u, acc, k, t)
         obs = self._observe()
         obs = np.where(mask[:, None], obs, self._last_obs)
         self._last_obs = obs.copy()
@@ -210,13 +184,10 @@ class USVFormationVectorEnv(VectorEnv):
         return obs, self._infos(mask, np.zeros(N, dtype=bool), None)
 
     # --------------------------------------------------------------------------- step
-    def step(self, actions):
-        if not self._rngs:
-            raise gym.error.ResetNeeded(f"{self.env_id}: call reset() before step()")
+    # ------------------------------------------------ the step protocol's plant parts
+    # (the protocol itself is smc_gym.envs.step.BatchStep.step)
+    def _advance(self, a, resetting):
         N, n = self.num_envs, self.n_followers
-        a = self._check(actions)
-        resetting = self._done
-        live = ~resetting
         # U[c, f, e] = a[e, 3 f + c]
         u = np.ascontiguousarray(a.T.reshape(n, 3, N).transpose(1, 0, 2))
         with np.errstate(all="ignore"):
@@ -229,28 +200,28 @@ class USVFormationVectorEnv(VectorEnv):
                 u[:, :, idx] = 0.0
                 k[idx] = 0
             t = k * self.dt
-            nonfinite = ~np.isfinite(x).all(axis=(0, 1))
-            beyond = (np.abs(x) > self._bounds).any(axis=(0, 1)) & ~nonfinite
             acc = self._measure(k, t, x, u)
-            nonfinite |= ~np.isfinite(acc).all(axis=(0, 1)) & ~beyond
-        diverged = (nonfinite | beyond) & live
-        ok = ~diverged
-        self._commit(ok, x, u, acc, k, t)
-        obs = self._observe()
-        rew = self._rewards()
-        if diverged.any():
-            obs[diverged] = self._last_obs[diverged]
-        self._last_obs = obs.copy()
-        fresh = live & ok
-        rew = np.where(fresh, rew, 0.0)
-        terminated = diverged
-        truncated = fresh & (self._k >= self.max_steps)
-        self._done = terminated | truncated
+        return x, (u, k, t, acc)
+
+    def _more_checks(self, x, extra, nonfinite, beyond):
+        """A non-finite measured acceleration ends the episode too (the single env's checks)."""
+        nonfinite |= ~np.isfinite(extra[3]).all(axis=(0, 1)) & ~beyond
+        return nonfinite, beyond
+
+    def _commit(self, live, bad, x, extra) -> None:
+        u, k, t, acc = extra
+        self._commit_masked(~(bad & live), x, u, acc, k, t)
+
+    def _outputs(self):
+        return self._observe(), self._rewards(), False, None
+
+    def _step_infos(self, resetting, diverged, beyond, extra) -> dict:
+        N = self.num_envs
         reason = None
         if diverged.any():  # the single env's order of checks: non-finite state, bounds, acceleration
             reason = np.full(N, None, dtype=object)
             reason[diverged] = np.where(beyond[diverged], "state_bounds", "non_finite").tolist()
-        return obs, rew, terminated, truncated, self._infos(np.ones(N, dtype=bool), diverged, reason)
+        return self._infos(np.ones(N, dtype=bool), diverged, reason)
 
     def _check(self, actions) -> np.ndarray:
         N, m = self.num_envs, 3 * self.n_followers
@@ -281,10 +252,9 @@ class USVFormationVectorEnv(VectorEnv):
     def _measure(self, k, t, x, u) -> np.ndarray:
         """a_i = etaddot_i at (t, x) under the applied u, the single env's _measure_acc."""
         f, t = self._rhs(k, t)
-        xd = f(t, x, u)
-        return np.array(dyn.accel(np.cos(x[2]), np.sin(x[2]), xd[3:6], x[3:6]))
+        return np.array(measured_accel(f, t, x, u, ARRAY))
 
-    def _commit(self, ok, x, u, acc, k, t) -> None:
+    def _commit_masked(self, ok, x, u, acc, k, t) -> None:
         """Take the new state of the envs in ``ok``; the others keep the last finite state,
         leader and acceleration but take the applied control and the new time (single env)."""
         lead = self._lead_b(t, ARRAY)
@@ -298,43 +268,18 @@ class USVFormationVectorEnv(VectorEnv):
         self._u, self._k, self._t = u, k, t
 
     def _observe(self) -> np.ndarray:
-        """Observations (N, n n_obs) and z (3, n, N), as USVFormationParallelEnv._observations."""
-        x, acc = self._x, self._acc
-        c, s = np.cos(x[2]), np.sin(x[2])
-        etad = np.array([c * x[3] - s * x[4], s * x[3] + c * x[4], x[5]])
-        lead = self._lead
-        o = self._template.copy()
-        n_obs, jr = self.n_obs, self._jerk_row
-        z_all = np.empty((3, self.n_followers, self.num_envs))
-        for i, row in enumerate(self._slots):
-            b0 = i * n_obs
-            eta = x[0:3, i]
-            o[b0:b0 + 3] = eta
-            o[b0 + 3:b0 + 6] = etad[:, i]
-            o[b0 + 6:b0 + 9] = acc[:, i]
-            z = eta
-            for k, (j, w, e_ij) in enumerate(row):
-                if j == 0:
-                    eta_j, etad_j, a_j = lead[0], lead[1], lead[2]
-                else:
-                    eta_j, etad_j, a_j = x[0:3, j - 1], etad[:, j - 1], acc[:, j - 1]
-                p = eta_j + e_ij
-                z = z - w * p
-                b = b0 + OWN + SLOT * k
-                o[b + 3:b + 6] = p
-                o[b + 6:b + 9] = etad_j
-                o[b + 9:b + 12] = a_j
-            o[b0 + jr:b0 + jr + 3] = lead[3]
-            o[b0 + jr + 3] = self._t
-            z_all[:, i] = z
-        self._z = z_all
-        return o.T.copy()
+        """Observations (N, n n_obs) and z (3, n, N): :meth:`FormationTask.observe` on (N,) components."""
+        x, acc, n = self._x, self._acc, self.n_followers
+        # components as lists of (N,) rows (a list += an ndarray would be numpy's broadcast add)
+        flat, zs = self.task.observe([list(x[:, i]) for i in range(n)], [list(acc[:, i]) for i in range(n)],
+                                     [list(v) for v in self._lead], self._t, self._consts, ARRAY)
+        self._z = np.array(zs).transpose(1, 0, 2)
+        return np.array(flat).T.copy()
 
     def _rewards(self) -> np.ndarray:
-        """Sum over followers of -dt [sum_c (z_c / zs_c)^2 + 0.01 sum_c (tau_c / tau_max_c)^2]."""
-        qz = (self._z / self._zs[:, :, None]) ** 2
-        qu = (self._u / self._tmax[:, :, None]) ** 2
-        r_i = -self.dt * ((qz[0] + qz[1] + qz[2]) + EFFORT_WEIGHT * (qu[0] + qu[1] + qu[2]))  # (n, N)
+        """Sum over followers of the task's per-agent rewards (:meth:`FormationTask.rewards`)."""
+        # all followers at once: components (n, N), so r_i is (n, N) (same floats as per follower)
+        r_i = self.task.rewards([self._z], [self._u], self.dt)[0]
         total = r_i[0]
         for i in range(1, self.n_followers):
             total = total + r_i[i]

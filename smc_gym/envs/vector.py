@@ -6,7 +6,9 @@
 ``ARRAY`` backend on component arrays of shape (N,), so there is one copy of each plant's
 equations. Everything random happens per env, from env i's own generator, in the same order
 as in the single env (resets run the plant's scalar hooks), so vector env i with seed
-``seed + i`` equals a single env reset with ``seed + i``, step by step.
+``seed + i`` equals a single env reset with ``seed + i``, step by step. The divergence
+check, termination/truncation and the masks of diverged and autoresetting envs are the step
+protocol's (:func:`smc_gym.envs.step.divergence`, :func:`~smc_gym.envs.step.batch_outcome`).
 
 Autoreset: Gymnasium's ``NEXT_STEP`` mode. When env i ends at step t, the call at step t + 1
 ignores its action, resets it and returns its first observation with reward 0 and
@@ -18,7 +20,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
 from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
@@ -27,11 +28,12 @@ from gymnasium.vector.utils import batch_space
 from smc_gym.backend import ARRAY, SCALAR
 from smc_gym.dynamics.integrators import rk4
 from smc_gym.envs.base import NOISE_BLOCK, SMCEnv
+from smc_gym.envs.step import BatchStep
 from smc_gym.errors import InvalidActionError
 from smc_gym.scenarios import set_index, stack
 
 
-class SMCVectorEnv(VectorEnv):
+class SMCVectorEnv(BatchStep, VectorEnv):
     """N envs of one smc_gym plant stepped together; see the module docstring."""
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
@@ -54,6 +56,7 @@ class SMCVectorEnv(VectorEnv):
         self.observation_space = batch_space(p.observation_space, self.num_envs)
         self.action_space = batch_space(p.action_space, self.num_envs)
         self._low, self._high = p._act_low, p._act_high
+        self._bounds = None if p._bounds is None else np.asarray(p._bounds, dtype=np.float64)[:, None]
         self._rngs: list[np.random.Generator] = []
         self._started = False
 
@@ -163,9 +166,9 @@ class SMCVectorEnv(VectorEnv):
         return obs, self._infos(np.zeros((self.proto._m, N)))
 
     # --------------------------------------------------------------------------- step
-    def step(self, actions):
-        if not self._rngs:
-            raise gym.error.ResetNeeded(f"{self.env_id}: call reset() before step()")
+    # ------------------------------------------------ the step protocol's plant parts
+    # (the protocol itself is smc_gym.envs.step.BatchStep.step)
+    def _check(self, actions) -> np.ndarray:
         p, N = self.proto, self.num_envs
         a = np.asarray(actions)
         if a.dtype.kind not in "iuf" or a.shape != (N, p._m):
@@ -176,32 +179,29 @@ class SMCVectorEnv(VectorEnv):
         if not np.isfinite(a).all():
             bad = np.flatnonzero(~np.isfinite(a).all(axis=1)).tolist()
             raise InvalidActionError(f"{self.env_id}: actions must be finite; envs {bad} are not")
-        a = np.minimum(np.maximum(a, self._low), self._high)
+        return np.minimum(np.maximum(a, self._low), self._high)
 
-        resetting = self._done.copy()
-        live = ~resetting
+    def _advance(self, a, resetting):
+        p, N = self.proto, self.num_envs
         if resetting.any():
             idx = np.flatnonzero(resetting)
             for i in idx:
                 self._reset_one(int(i), self._rngs[i])
             self._t[idx] = 0.0
             self._restack(idx)
-
         t0 = self._batch_time()
-        u_cmd = list(a.T)
-        u, aux = p._actuate(u_cmd, t0, list(self._aux), self._ep_b, ARRAY)
+        u, aux = p._actuate(list(a.T), t0, list(self._aux), self._ep_b, ARRAY)
         # the plant input object goes to the plant as the hook returned it (it may carry
         # per-step event flags as attributes); the components are recorded
-        u_arr = _rows(u, N)
         if self._stepper is None:
             x_new = _rows(rk4(self._f, t0, list(self._x), u, self.dt, self.substeps), N)
         else:
             x_new = self._stepper(t0, self._x, u)
-        bad = ~np.isfinite(x_new).all(axis=0)
-        if p._bounds is not None:
-            with np.errstate(invalid="ignore"):
-                bad |= (np.abs(x_new) > np.asarray(p._bounds)[:, None]).any(axis=0)
-        diverged = bad & live
+        return x_new, (u, _rows(u, N), aux)
+
+    def _commit(self, live, bad, x_new, extra) -> None:
+        p, N = self.proto, self.num_envs
+        u, u_arr, aux = extra
         ok = live & ~bad
         every = bool(ok.all())  # the common case: commit whole arrays, no masked copies
         # commit the live, finite envs
@@ -213,7 +213,7 @@ class SMCVectorEnv(VectorEnv):
         noise = self._take_noise(ok)
         new_aux = p._update_aux(list(aux_arr), list(self._x), u, self._ep_b, noise, ARRAY)
         new_aux = _rows(new_aux, N) if new_aux else self._aux
-        u_prev = self._u
+        self._u_prev = u_prev = self._u
         if every:
             self._aux, self._u = new_aux, u_arr
             self._k += 1
@@ -224,30 +224,22 @@ class SMCVectorEnv(VectorEnv):
             self._u[:, ok] = u_arr[:, ok]
             self._k[ok] += 1
             self._t[ok] = self._k[ok] * self.dt
-        t1 = self._batch_time()
-        self._ref = self._ref_b(t1, ARRAY)
+        self._t1 = self._batch_time()
+        self._ref = self._ref_b(self._t1, ARRAY)
+
+    def _outputs(self):
+        p, N, t1 = self.proto, self.num_envs, self._t1
         obs = self._obs(t1)
-        reward = _rows([p._reward(t1, list(self._x), list(self._u), list(u_prev), self._ref, self._ep_b, ARRAY)], N)[0]
+        reward = _rows([p._reward(t1, list(self._x), list(self._u), list(self._u_prev), self._ref, self._ep_b, ARRAY)], N)[0]
         term_task = np.broadcast_to(np.asarray(p._termination(list(self._x), self._ref, ARRAY), dtype=bool), (N,))
-        nonfinite = ~(np.isfinite(obs).all(axis=1) & np.isfinite(reward))
-        diverged |= ok & nonfinite
-        ok &= ~nonfinite
-        # outputs
-        fresh = ok | resetting
-        obs_out = np.where(fresh[:, None], obs, self._last_obs)
-        self._last_obs = obs_out.copy()
-        reward = np.where(ok, reward, 0.0)
-        terminated = (ok & term_task) | diverged
-        truncated = ok & ~terminated & (self._k >= self.max_steps)
-        reward[resetting] = 0.0
-        terminated[resetting] = False
-        truncated[resetting] = False
-        self._done = terminated | truncated
-        ctrl = u_arr.copy()
+        return obs, reward, term_task, ~(np.isfinite(obs).all(axis=1) & np.isfinite(reward))
+
+    def _step_infos(self, resetting, diverged, beyond, extra) -> dict:
+        ctrl = extra[1].copy()
         ctrl[:, resetting] = 0.0
-        infos = self._infos(ctrl, t1)
+        infos = self._infos(ctrl, self._t1)
         infos["diverged"] = diverged
-        return obs_out, reward, terminated, truncated, infos
+        return infos
 
     # ------------------------------------------------------------------------ helpers
     def _batch_time(self):
