@@ -21,19 +21,7 @@ SCANNED = ("smc_gym", "agents", "train", "eval")
 # Files other people were editing when the citations were rewritten; they still cite the old
 # specs and are skipped until the rewrite is re-run on them, then this list is emptied.
 PENDING_FILES: list[str] = [
-    "agents/usv/common.py",
     "eval/episodes.py",
-    "smc_gym/dynamics/cartpole.py",
-    "smc_gym/dynamics/hover.py",
-    "smc_gym/dynamics/qtr.py",
-    "smc_gym/dynamics/usv.py",
-    "smc_gym/dynamics/usv_kernel.py",
-    "smc_gym/envs/cartpole.py",
-    "smc_gym/envs/hover.py",
-    "smc_gym/envs/qtr.py",
-    "smc_gym/envs/usv_formation.py",
-    "smc_gym/envs/usv_single.py",
-    "smc_gym/envs/usv_task.py",
 ]
 
 # (what, pattern); each matched against the whole file text

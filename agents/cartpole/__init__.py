@@ -1,4 +1,4 @@
-"""Cart-pole baselines of seed 004 (docs/cartpole.md#controllers)."""
+"""Cart-pole baselines of the paper (docs/cartpole.md#controllers)."""
 
 from agents.cartpole.ftsmc_sta import FTSMCSTA, FTSMCSTAGains
 from agents.cartpole.gftsmc import GFTSMC, GFTSMCGains

@@ -1,4 +1,4 @@
-"""Fast terminal sliding mode with the super-twisting algorithm, seed 004 Sec. IV
+"""Fast terminal sliding mode with the super-twisting algorithm, the paper Sec. IV
 (docs/cartpole.md#ftsmc-sta).
 
 Reconstructed [A] (eqs. 14-21 garbled): an integral fast terminal surface

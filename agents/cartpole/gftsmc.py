@@ -1,4 +1,4 @@
-"""Global fast terminal sliding-mode control, "fast TSC" of seed 004 Sec. III
+"""Global fast terminal sliding-mode control, "fast TSC" of the paper Sec. III
 (docs/cartpole.md#gftsmc).
 
     s = edot + alpha e + beta sig(e)^(q/p)

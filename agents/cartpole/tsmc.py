@@ -1,4 +1,4 @@
-"""Terminal sliding-mode control, "nominal TSC" of seed 004 Sec. II (docs/cartpole.md#tsmc).
+"""Terminal sliding-mode control, "nominal TSC" of the paper Sec. II (docs/cartpole.md#tsmc).
 
     s = edot + beta sig(e)^(q/p)
     u = -(1/g0) [ f0 - thetaddot_d + beta (q/p) |e|^(q/p - 1) edot + (l_d + gamma) sign(s) ]

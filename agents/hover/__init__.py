@@ -1,4 +1,4 @@
-"""Quanser 3-DOF Hover baselines of seed 002 (docs/hover.md#controllers)."""
+"""Quanser 3-DOF Hover baselines of the paper (docs/hover.md#controllers)."""
 
 from agents.hover.mstw import MSTW, MSTWGains
 from agents.hover.stw import STW, STWGains

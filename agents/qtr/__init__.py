@@ -1,4 +1,4 @@
-"""QTR attitude baselines of seed 000 (docs/qtr.md#controllers), both with the ESO of
+"""QTR attitude baselines of the paper (docs/qtr.md#controllers), both with the ESO of
 docs/qtr.md#extended-state-observer."""
 
 from agents.qtr.eso import ESO, ESOGains

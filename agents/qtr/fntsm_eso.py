@@ -1,5 +1,5 @@
-"""Scheme 2 (comparison): FNTSM surface + exponential reaching law + ESO (seed 000;
-docs/qtr.md#fntsm-scheme-2).
+"""Scheme 2 (comparison): FNTSM surface + exponential reaching law + ESO
+(docs/qtr.md#fntsm-scheme-2).
 
 Per channel, with the ESO-based errors lambda, lambdadot (paper eq. 5 applied to lambda):
 

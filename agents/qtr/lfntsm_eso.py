@@ -1,5 +1,5 @@
-"""Scheme 1: LFNTSM surface + new double-power reaching law + ESO (seed 000;
-docs/qtr.md#lfntsm-scheme-1).
+"""Scheme 1: LFNTSM surface + new double-power reaching law + ESO
+(docs/qtr.md#lfntsm-scheme-1).
 
 Per channel, with lambda = x1_hat - x_d, lambdadot = x2_hat - xdot_d, a = |lambda|,
 A = 1 + a, Lam = ln(1 + a) (paper eq. 13):

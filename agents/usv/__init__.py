@@ -1,4 +1,4 @@
-"""USV formation baselines of seed 003 (docs/usv.md#controllers).
+"""USV formation baselines of the paper (docs/usv.md#controllers).
 
 ``make_policy("usv/asofntsmc", env, agent="usv_1")`` gives one follower's controller for the
 parallel env; without ``agent`` it gives the stacked policy of the single-agent view

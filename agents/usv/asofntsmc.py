@@ -1,4 +1,4 @@
-"""Adaptive second-order fast nonsingular terminal SMC of seed 003 (ASOFNTSMC,
+"""Adaptive second-order fast nonsingular terminal SMC of the paper (ASOFNTSMC,
 docs/usv.md#asofntsmc).
 
 Per follower, in the inertial frame (paper eqs. 10-21, restored in docs/usv.md#asofntsmc)::

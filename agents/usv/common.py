@@ -1,9 +1,9 @@
 """What every USV follower controller shares: observation parsing, the nominal model, stacking.
 
-One controller instance per follower (spec 6.4). It reads only its own observation (own
-state, its in-neighbours' slots, the leader's broadcast jerk, t), the nominal model and the
-graph facts in ``env.nominal`` and ``env.dt``. ``build(env, agent=...)`` gives the agent's
-controller for the parallel env; without ``agent``:
+One controller instance per follower (docs/usv.md#policy-interface-and-residual). It reads only its
+own observation (own state, its in-neighbours' slots, the leader's broadcast jerk, t), the nominal
+model and the graph facts in ``env.nominal`` and ``env.dt``. ``build(env, agent=...)`` gives the
+agent's controller for the parallel env; without ``agent``:
 
 * on the single-agent view (``smc_gym/USVFormation-v0``) a :class:`StackedPolicy` running one
   controller per follower on the concatenated observation, returning the stacked action;
@@ -50,7 +50,8 @@ def parse(o, n_slots: int, j_idx: int):
 
 
 def generalized_errors(eta, etad, a, slots):
-    """z, zdot, zddot (spec 2) and SA = sum_j w_ij a_j, as 3-tuples."""
+    """z, zdot, zddot (docs/usv.md#graph-and-formation-errors) and SA = sum_j w_ij a_j, as
+    3-tuples."""
     z0, z1, z2 = eta[0], eta[1], eta[2]
     v0, v1, v2 = etad[0], etad[1], etad[2]
     s0 = s1 = s2 = 0.0 * eta[0]

@@ -1,4 +1,4 @@
-"""Nonsingular fast terminal SMC of ref. [39] as used in seed 003 Example 2
+"""Nonsingular fast terminal SMC of ref. [39] as used in the paper Example 2
 (docs/usv.md#method-of-ref-39) [A].
 
 Restored to the standard nonsingular terminal form on the generalized error (first-order

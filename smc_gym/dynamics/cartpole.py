@@ -1,4 +1,5 @@
-"""Inverted pendulum on a cart (seed 004, spec cartpole.md sections 2-3).
+"""Inverted pendulum on a cart (docs/cartpole.md#states-input-and-observation,
+docs/cartpole.md#dynamics).
 
 theta is measured from the upright vertical, positive when the pole top leans left; the
 pole's centre of mass sits at (x_c - l sin theta, l cos theta). u is the horizontal force on
@@ -8,7 +9,7 @@ the cart (N), positive right. With S(theta) = l (4/3 - m cos^2(theta) / (mc + m)
     xcddot    = (u - m l thetadot^2 sin theta + m l thetaddot cos theta) / (mc + m)
 
 D is an angular-acceleration perturbation acting as a pure couple on the pole, so the cart
-force balance uses the actual thetaddot (spec section 3). With D = 0 this is exactly the
+force balance uses the actual thetaddot (docs/cartpole.md#dynamics). With D = 0 this is exactly the
 Lagrangian cart-pole (tests check it against the energy of the frictionless system).
 """
 
@@ -21,7 +22,7 @@ from smc_gym.backend import SCALAR
 
 @dataclass(frozen=True)
 class CartPoleParams:
-    """Nominal parameters of the paper (spec section 3)."""
+    """Nominal parameters of the paper (docs/cartpole.md#dynamics)."""
 
     mc: float = 1.0  # cart mass (kg)
     m: float = 0.1  # pole mass (kg)
@@ -54,12 +55,13 @@ def g0(theta, p: CartPoleParams, xp=SCALAR):
 
 
 def delta_f(theta, thetadot, xp=SCALAR):
-    """Chosen drift uncertainty 0.5 (sin theta + cos thetadot), |.| <= 1 (spec section 4) [C]."""
+    """Chosen drift uncertainty 0.5 (sin theta + cos thetadot), |.| <= 1
+    (docs/cartpole.md#model-uncertainty) [C]."""
     return 0.5 * (xp.sin(theta) + xp.cos(thetadot))
 
 
 def delta_g(theta, xp=SCALAR):
-    """Chosen input-gain uncertainty 0.2 cos theta (spec section 4) [C]."""
+    """Chosen input-gain uncertainty 0.2 cos theta (docs/cartpole.md#model-uncertainty) [C]."""
     return 0.2 * xp.cos(theta)
 
 
@@ -81,8 +83,9 @@ class CartPoleRHS:
     copy of the equations of motion (module docstring) that the envs integrate.
 
     ``CartPoleRHS(p, us, ds, xp).f(t, x, u) -> (thetadot, thetaddot, x_cdot, x_cddot)`` with
-    D = us (Delta_f + Delta_g u_0) + ds sin t (spec section 4; ``us``, ``ds`` floats or (N,)
-    arrays). An object, not a closure, so that an env holding ``f`` pickles and deep-copies.
+    D = us (Delta_f + Delta_g u_0) + ds sin t (docs/cartpole.md#disturbances-and-uncertainty;
+    ``us``, ``ds`` floats or (N,) arrays). An object, not a closure, so that an env holding ``f``
+    pickles and deep-copies.
     """
 
     __slots__ = ("c",)

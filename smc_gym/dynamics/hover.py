@@ -1,4 +1,5 @@
-"""Quanser 3-DOF Hover attitude (seed 002, spec quanser_hover.md sections 2-4).
+"""Quanser 3-DOF Hover attitude (docs/hover.md#frames-states-and-units,
+docs/hover.md#dynamics, docs/hover.md#disturbances-uncertainty-and-measurement).
 
 State x = [phi, theta, psi, phidot, thetadot, psidot] (rad, rad/s): ZYX Euler angles, Xb to
 the front motor, Yb to the right motor, Zb down (aeronautical / NED). Body rates
@@ -7,16 +8,18 @@ omega = Psi(Theta) Thetadot. The Euler-Lagrange model of paper eqs. 1, 3, 4:
     Thetaddot = M^-1 [ Psi^T Gamma_b - C(Theta, Thetadot) Thetadot + Gamma_ext ]
     M = Psi^T J Psi,   C = Psi^T J Psidot - Psi^T sk(J Psi Thetadot) Psi
 
-so that ``C Thetadot = Psi^T (J Psidot Thetadot + omega x J omega)`` (spec 3.1). Gamma_b is
-the body torque of the propellers plus the gravity torque of an added point mass (spec
-4.3); Gamma_ext a generalized torque in Euler coordinates (enters as printed). The 3x3
-system is solved by Cramer's rule over components (M12 = 0 in both mass-matrix modes).
+so that ``C Thetadot = Psi^T (J Psidot Thetadot + omega x J omega)``
+(docs/hover.md#equations-of-motion). Gamma_b is the body torque of the propellers plus the gravity
+torque of an added point mass ( docs/hover.md#added-mass); Gamma_ext a generalized torque in Euler
+coordinates (enters as printed). The 3x3 system is solved by Cramer's rule over components (M12 = 0
+in both mass-matrix modes).
 
-``m22_printed = 1`` selects the printed M22 = Jyy s^2(phi) + Jzz c^2(phi) (spec 3.2), which
-contradicts the paper's own M = Psi^T J Psi; the default 0 is the exact entry
-Jyy c^2(phi) + Jzz s^2(phi). C is the same in both modes.
+``m22_printed = 1`` selects the printed M22 = Jyy s^2(phi) + Jzz c^2(phi)
+(docs/hover.md#mass-matrix-entries), which contradicts the paper's own M = Psi^T J Psi; the default
+0 is the exact entry Jyy c^2(phi) + Jzz s^2(phi). C is the same in both modes.
 
-Actuators (paper eq. 2, reconstructed, spec 3.3): V = [V1 back, V2 right, V3 front, V4 left]
+Actuators (paper eq. 2, reconstructed, docs/hover.md#thrust-and-torque-allocation): V = [V1 back, V2
+right, V3 front, V4 left]
 
     T = Kf (V1 + V2 + V3 + V4),  tau_phi = l Kf (V4 - V2),  tau_theta = l Kf (V3 - V1),
     tau_psi = yaw_sign Kt (V1 - V2 + V3 - V4).
@@ -31,10 +34,10 @@ from dataclasses import dataclass
 
 from smc_gym.backend import SCALAR
 
-# Quanser 3 DOF Hover User Manual, Table 2.2 (spec 3.4)
+# Quanser 3 DOF Hover User Manual, Table 2.2 (docs/hover.md#parameters)
 KF_MANUAL = 0.1188  # thrust per volt (N/V)
 KT_MANUAL = 0.0036  # yaw torque per volt (N m/V)
-# paper Table 1 (not consistent with volts; spec 3.4, selectable as "paper_table1")
+# paper Table 1 (not consistent with volts; docs/hover.md#parameters, selectable as "paper_table1")
 KF_TABLE1 = 2.98e-6
 KT_TABLE1 = 1.14e-7
 V_RATING = 24.0  # Quanser motor input rating (V)
@@ -42,7 +45,8 @@ V_RATING = 24.0  # Quanser motor input rating (V)
 
 @dataclass(frozen=True)
 class HoverParams:
-    """Nominal model of the rig (paper Table 1 with the manual's Kf, Kt; spec 3.4)."""
+    """Nominal model of the rig (paper Table 1 with the manual's Kf, Kt;
+    docs/hover.md#parameters)."""
 
     Jxx: float = 0.0552  # roll inertia (kg m^2)
     Jyy: float = 0.0552  # pitch inertia (kg m^2)
@@ -50,8 +54,8 @@ class HoverParams:
     l: float = 0.1969  # pivot-to-motor distance (m)
     Kf: float = KF_MANUAL  # thrust factor (N/V)
     Kt: float = KT_MANUAL  # yaw (drag) torque factor (N m/V)
-    yaw_sign: float = 1.0  # +1: the front/back pair gives +tau_psi (spec 3.3 [chosen])
-    m22_printed: float = 0.0  # 1.0: printed M22 (spec 3.2); 0.0: exact Psi^T J Psi
+    yaw_sign: float = 1.0  # +1: the front/back pair gives +tau_psi (docs/hover.md#thrust-and-torque-allocation, chosen)
+    m22_printed: float = 0.0  # 1.0: printed M22 (docs/hover.md#mass-matrix-entries); 0.0: exact Psi^T J Psi
     bias_voltage: float = 0.0  # allocation operating point: T_cmd = 4 Kf bias_voltage (V)
     m: float = 2.85  # moving mass (kg), not used by the attitude model
     g: float = 9.81  # gravity (m/s^2)
@@ -69,7 +73,7 @@ def psi_matrix(phi, theta, xp=SCALAR) -> list:
 
 
 def psi_dot_matrix(phi, theta, phid, thetad, xp=SCALAR) -> list:
-    """d/dt Psi(Theta) as a 3x3 list of rows (spec 3.1)."""
+    """d/dt Psi(Theta) as a 3x3 list of rows (docs/hover.md#equations-of-motion)."""
     sp, cp, st, ct = xp.sin(phi), xp.cos(phi), xp.sin(theta), xp.cos(theta)
     return [
         [0.0, 0.0, -ct * thetad],
@@ -79,7 +83,8 @@ def psi_dot_matrix(phi, theta, phid, thetad, xp=SCALAR) -> list:
 
 
 def mass_matrix(phi, theta, Jxx, Jyy, Jzz, m22_printed=0.0, xp=SCALAR) -> list:
-    """M(Theta) as a 3x3 list of rows (spec 3.2; ``m22_printed`` 1 = printed M22)."""
+    """M(Theta) as a 3x3 list of rows (docs/hover.md#mass-matrix-entries; ``m22_printed`` 1 =
+    printed M22)."""
     sp, cp, st, ct = xp.sin(phi), xp.cos(phi), xp.sin(theta), xp.cos(theta)
     s2, c2 = sp * sp, cp * cp
     m22 = (1.0 - m22_printed) * (Jyy * c2 + Jzz * s2) + m22_printed * (Jyy * s2 + Jzz * c2)
@@ -142,7 +147,8 @@ def solve_mass(phi, theta, Jxx, Jyy, Jzz, m22_printed, r1, r2, r3, xp=SCALAR) ->
 
 # -------------------------------------------------------------------------- plant rhs
 def rhs(x, tau, gext, Jxx, Jyy, Jzz, magl=0.0, m22_printed=0.0, xp=SCALAR) -> tuple:
-    """State derivative (Euler-Lagrange form, paper eqs. 1, 3, 4; spec 3.1).
+    """State derivative (Euler-Lagrange form, paper eqs. 1, 3, 4;
+    docs/hover.md#equations-of-motion).
 
     Args:
         x: [phi, theta, psi, phidot, thetadot, psidot] (rad, rad/s).
@@ -150,8 +156,9 @@ def rhs(x, tau, gext, Jxx, Jyy, Jzz, magl=0.0, m22_printed=0.0, xp=SCALAR) -> tu
         gext: Gamma_ext, generalized torque in Euler coordinates (N m).
         Jxx, Jyy, Jzz: true principal inertias (kg m^2).
         magl: m_a g l of an attached point mass at (l, 0, 0) (N m; 0 = no mass): adds the
-            body gravity torque m_a g l [0, -c(phi) c(theta), s(phi) c(theta)] (spec 4.3).
-        m22_printed: 0 exact M, 1 printed M22 (spec 3.2).
+            body gravity torque m_a g l [0, -c(phi) c(theta), s(phi) c(theta)]
+            (docs/hover.md#added-mass).
+        m22_printed: 0 exact M, 1 printed M22 (docs/hover.md#mass-matrix-entries).
     """
     phi, theta, _, phid, thetad, psid = x
     sp, cp, st, ct = xp.sin(phi), xp.cos(phi), xp.sin(theta), xp.cos(theta)
@@ -198,9 +205,10 @@ def plant_deriv(t, x, tau, mass_on, q, xp=SCALAR) -> tuple:
     """The env's plant: :func:`rhs` with the step's added-mass decision and the pushes.
 
     ``tau``: body torque (N m); ``mass_on``: 1.0 while the added mass is attached (decided
-    once per step, spec 4.3), else 0.0; ``q`` = :func:`plant_constants`. Gamma_ext(t) is the
-    pushes (:func:`pulse_torque`, evaluated at the stage time t) plus the constant bias. With
-    ``mass_on = 0`` the inertias and gravity term are exactly those without a mass.
+    once per step, docs/hover.md#added-mass), else 0.0; ``q`` = :func:`plant_constants`.
+    Gamma_ext(t) is the pushes (:func:`pulse_torque`, evaluated at the stage time t) plus the
+    constant bias. With ``mass_on = 0`` the inertias and gravity term are exactly those without a
+    mass.
     """
     Jx, Jy, Jz, dJ, magl, m22p, b0, b1, b2, pushes, width, t0, c0, s0, ar, ap, ay = q
     if pushes:
@@ -241,7 +249,8 @@ def plant_constants(Jxx, Jyy, Jzz, dJ, magl, m22_printed, gext, pushes, width, t
 
 
 def rhs_body_rate(x, tau, gext, Jxx, Jyy, Jzz, magl=0.0, xp=SCALAR) -> tuple:
-    """The same dynamics in body rates (exact M only; spec 3.1, for the identity test).
+    """The same dynamics in body rates (exact M only; docs/hover.md#equations-of-motion, for the
+    identity test).
 
     omega = Psi Thetadot, omegadot = J^-1 (Gamma_b + Psi^-T Gamma_ext - omega x J omega),
     Thetaddot = Psi^-1 (omegadot - Psidot Thetadot).
@@ -283,7 +292,8 @@ def gravity_torque(phi, theta, magl, xp=SCALAR) -> list:
 
 # ------------------------------------------------------------------ external torques
 def pulse_torque(t, t0, c0, s0, a_roll, a_pitch, a_yaw, width=1.0, xp=SCALAR) -> list:
-    """Sum of half-sine pulses A sin(pi (t - t0_j) / width) on [t0_j, t0_j + width) (spec 4.4).
+    """Sum of half-sine pulses A sin(pi (t - t0_j) / width) on [t0_j, t0_j + width)
+    (docs/hover.md#manual-pushes).
 
     ``c0``, ``s0`` are cos and sin of pi t0_j / width (precomputed) so that one sin and one
     cos of t serve every pulse; ``a_*`` are the signed pulse amplitudes per axis (N m).
@@ -312,13 +322,15 @@ def pulse_torque(t, t0, c0, s0, a_roll, a_pitch, a_yaw, width=1.0, xp=SCALAR) ->
 
 # ------------------------------------------------------------------------- actuators
 def body_torques(V1, V2, V3, V4, l, Kf, Kt, yaw_sign=1.0) -> list:
-    """[T, tau_phi, tau_theta, tau_psi] = B V (N, N m), paper eq. 2 reconstructed (spec 3.3)."""
+    """[T, tau_phi, tau_theta, tau_psi] = B V (N, N m), paper eq. 2 reconstructed
+    (docs/hover.md#thrust-and-torque-allocation)."""
     lk = l * Kf
     return [Kf * (V1 + V2 + V3 + V4), lk * (V4 - V2), lk * (V3 - V1), yaw_sign * Kt * (V1 - V2 + V3 - V4)]
 
 
 def allocate(T, tau_phi, tau_theta, tau_psi, l, Kf, Kt, yaw_sign=1.0) -> list:
-    """V = B^-1 [T, tau_phi, tau_theta, tau_psi] (V), spec 3.3 (no clipping)."""
+    """V = B^-1 [T, tau_phi, tau_theta, tau_psi] (V), docs/hover.md#thrust-and-torque-allocation (no
+    clipping)."""
     t0 = T / (4.0 * Kf)
     ar = tau_phi / (2.0 * l * Kf)
     ap = tau_theta / (2.0 * l * Kf)
@@ -327,7 +339,8 @@ def allocate(T, tau_phi, tau_theta, tau_psi, l, Kf, Kt, yaw_sign=1.0) -> list:
 
 
 def allocation_matrix(l, Kf, Kt, yaw_sign=1.0) -> list:
-    """B of spec 3.3 as a 4x4 list of rows (for tests and documentation)."""
+    """B of docs/hover.md#thrust-and-torque-allocation as a 4x4 list of rows (for tests and
+    documentation)."""
     lk = l * Kf
     ys = yaw_sign * Kt
     return [[Kf, Kf, Kf, Kf], [0.0, -lk, 0.0, lk], [-lk, 0.0, lk, 0.0], [ys, -ys, ys, -ys]]

@@ -1,4 +1,5 @@
-"""Attitude of a quad tilt-rotor in VTOL mode (seed 000, spec qtr_attitude.md sections 2-4).
+"""Attitude of a quad tilt-rotor in VTOL mode (docs/qtr.md#axes-states-and-units,
+docs/qtr.md#dynamics, docs/qtr.md#disturbances-uncertainty-and-measurement).
 
 State x = [phi, p, theta, q, psi, r] (rad, rad/s); the paper keeps the small-angle kinematics
 phidot = p, thetadot = q, psidot = r (no Euler matrix). Input u = [L, M, N] body moments (N m).
@@ -8,14 +9,15 @@ Per channel k (paper eq. 1):
 
 Two forms of (f, g), chosen by ``QTRParams.form``:
 
-* ``"rigid_body"`` (default, spec 3.1): exactly omegadot = J^-1 (tau - omega x J omega) with
-  J = [[Ixx, 0, -Ixz], [0, Iyy, 0], [-Ixz, 0, Izz]] (a test checks it to 1e-12);
-* ``"printed"`` (spec 3.2): f1, f3 and g33 = Ixz/Gamma as printed in the paper (typos kept).
+* ``"rigid_body"`` (default, docs/qtr.md#rigid-body-form): exactly omegadot = J^-1 (tau - omega x J
+  omega) with J = [[Ixx, 0, -Ixz], [0, Iyy, 0], [-Ixz, 0, Izz]] (a test checks it to 1e-12);
+* ``"printed"`` (docs/qtr.md#printed-form): f1, f3 and g33 = Ixz/Gamma as printed in the paper
+(typos kept).
 
 Both forms are one set of coefficients over the rate monomials (pq, qr, pr, p^2 - r^2), so
 one right-hand side serves them and a batch of envs (:class:`QTRModel`, fields float or (N,)).
-The disturbance torque Delta M(t) of spec 4.2 (N m) is fused into :func:`rhs` because it is
-evaluated at every RK4 stage.
+The disturbance torque Delta M(t) of docs/qtr.md#disturbance-torque (N m) is fused into :func:`rhs`
+because it is evaluated at every RK4 stage.
 """
 
 from __future__ import annotations
@@ -37,7 +39,7 @@ class QTRParams:
     Izz: float = 2.837  # yaw moment of inertia (kg m^2)
     Ixz: float = 0.032  # product of inertia (kg m^2); J has -Ixz off the diagonal
     m: float = 6.65  # mass (kg), unused by the attitude model
-    form: str = "rigid_body"  # "rigid_body" (spec 3.1) or "printed" (spec 3.2)
+    form: str = "rigid_body"  # "rigid_body" (docs/qtr.md#rigid-body-form) or "printed" (docs/qtr.md#printed-form)
 
     def __post_init__(self):
         if self.form not in FORMS:
@@ -95,14 +97,14 @@ def model_of(Ixx, Iyy, Izz, Ixz, form: str = "rigid_body") -> QTRModel:
     G = Ixx * Izz - Ixz * Ixz
     s = Ixx - Iyy + Izz
     z = Ixx * 0.0
-    if form == "rigid_body":  # spec 3.1 (Stevens & Lewis / Beard & McLain Gamma_1..8)
+    if form == "rigid_body":  # docs/qtr.md#rigid-body-form (Stevens & Lewis / Beard & McLain Gamma_1..8)
         return QTRModel(
             a_pq=Ixz * s / G, a_qr=-(Izz * (Izz - Iyy) + Ixz * Ixz) / G, a_pr=z,
             b_pr=(Izz - Ixx) / Iyy, b_pp=-Ixz / Iyy,
             c_pq=((Ixx - Iyy) * Ixx + Ixz * Ixz) / G, c_qr=-Ixz * s / G, c_pr=z,
             g11=Izz / G, g13=Ixz / G, g22=1.0 / Iyy, g31=Ixz / G, g33=Ixx / G,
         )
-    if form == "printed":  # spec 3.2, the paper's eq. 1 coefficients as printed (typos kept)
+    if form == "printed":  # docs/qtr.md#printed-form, the paper's eq. 1 coefficients as printed (typos kept)
         return QTRModel(
             a_pq=z, a_qr=Ixz * s / G, a_pr=(Izz * (Iyy - Ixx) - Ixz * Ixz) / G,
             b_pr=(Izz - Ixx) / Iyy, b_pp=-Ixz / Iyy,  # printed Ixz (x6^2 - x2^2)
@@ -127,7 +129,8 @@ def g_times(u1, u2, u3, m: QTRModel) -> tuple:
 
 
 def delta_m(t, xp=SCALAR) -> tuple:
-    """The paper's time-varying disturbance Delta M(t) (spec 4.2), rows roll, pitch, yaw (N m)."""
+    """The paper's time-varying disturbance Delta M(t) (docs/qtr.md#disturbance-torque), rows roll,
+    pitch, yaw (N m)."""
     return (
         3.0 * xp.sin(0.9 * t) + 6.0 * xp.cos(0.2 * t),
         2.0 * xp.sin(0.3 * t) + 7.0 * xp.cos(0.6 * t),
@@ -136,7 +139,7 @@ def delta_m(t, xp=SCALAR) -> tuple:
 
 
 def rhs(t, x, u, m: QTRModel, ds, da, xp=SCALAR) -> tuple:
-    """State derivative under moments u (N m) and the disturbance of spec 4.2.
+    """State derivative under moments u (N m) and the disturbance of docs/qtr.md#disturbance-torque.
 
     ``ds`` scales Delta M(t) entering as a torque (N m, "torque" entry), ``da`` scales it
     entering directly as an angular acceleration (rad/s^2, "acceleration" entry); one of them
@@ -177,7 +180,8 @@ class QTRRHS:
 
 
 def composite_disturbance(t, x, u, true: QTRModel, nom: QTRModel, ds, da, xp=SCALAR) -> tuple:
-    """(sigma_true (3, rad/s^2), tau_d (3)): the composite disturbance of spec 4.2 at (t, x, u).
+    """(sigma_true (3, rad/s^2), tau_d (3)): the composite disturbance of
+    docs/qtr.md#disturbance-torque at (t, x, u).
 
     sigma = f_true - f_nom + (g_true - g_nom) u + g_true tau_d,  tau_d = ds Delta M(t) (N m)
     for the "torque" entry; for the "acceleration" entry sigma gets + da Delta M(t) (rad/s^2)

@@ -1,9 +1,10 @@
-"""Fossen 3-DOF surface vessel (seed 003, spec usv_formation.md sections 2-4).
+"""Fossen 3-DOF surface vessel (docs/usv.md#frames-and-state, docs/usv.md#dynamics,
+docs/usv.md#disturbances-and-uncertainty).
 
 Frames (NED): x north, y east, yaw psi from north, positive clockwise seen from above; body
 frame x forward (surge u), y starboard (sway v), yaw rate r. psi is never wrapped.
 
-Body-frame simulator (spec section 3, "recommended")::
+Body-frame simulator (docs/usv.md#dynamics, "recommended")::
 
     etadot = R(psi) nu
     M nudot = tau + tau_w(t) - C(nu) nu - Dbar nu - Deltad(nu)                  (paper eqs. 1-2)
@@ -11,7 +12,7 @@ Body-frame simulator (spec section 3, "recommended")::
     M    = [[m11,0,0],[0,m22,m23],[0,m32,m33]],  Dbar = [[d11,0,0],[0,d22,d23],[0,d32,d33]]
     C    = [[0,0,c13],[0,0,c23],[-c13,-c23,0]],  c13 = -m22 v - (m23+m32) r / 2,  c23 = m11 u
 
-Inertial-frame nominal model used by the controllers (paper eq. 4-5; restored in spec 3)::
+Inertial-frame nominal model used by the controllers (paper eq. 4-5; restored in docs/usv.md#dynamics)::
 
     M_eta etaddot + N(eta, etadot) = taubar + rho,   M_eta = R M R^T,   taubar = R tau
     N = R n(nu),  n(nu) = (C(nu) + Dbar - r M S) nu,   S = [[0,-1,0],[1,0,0],[0,0,0]]
@@ -36,7 +37,8 @@ _DMODE = {"off": 0, "vector": 1, "diag-matrix": 2}
 
 @dataclass(frozen=True)
 class USVParams:
-    """Nominal vessel parameters of the paper (spec section 3; m23 = m32 = d23 = d32 = 0 [C])."""
+    """Nominal vessel parameters of the paper (docs/usv.md#dynamics; m23 = m32 = d23 = d32 = 0
+    [C])."""
 
     m11: float = 200.0  # surge mass incl. added mass (kg)
     m22: float = 250.0  # sway mass incl. added mass (kg)
@@ -68,13 +70,16 @@ class USVParams:
 
 
 def deltad_mode_code(mode: str) -> int:
-    """0 off, 1 vector (default reading), 2 diag-matrix (spec section 4, section 8 item 4)."""
+    """0 off, 1 vector (default reading), 2 diag-matrix (docs/usv.md#disturbances-and-uncertainty,
+    docs/usv.md#uncertain-damping)."""
     return _DMODE[mode]
 
 
-# ------------------------------------------------------------------ disturbances (spec 4)
+# ------------------------------------------------------------------ disturbances
+# (docs/usv.md#disturbances-and-uncertainty)
 def wave(t, ds, sin, cos) -> tuple:
-    """tau_w(t) times ``ds`` in the body frame (N, N, N m), literal reading of spec 4 [A].
+    """tau_w(t) times ``ds`` in the body frame (N, N, N m), literal reading of
+    docs/usv.md#disturbances-and-uncertainty, judgement call.
 
     ``sin`` and ``cos`` are those of the time's backend (math for a float time, numpy for
     per-env times, compiled ones in :mod:`smc_gym.dynamics.usv_kernel`).
@@ -92,7 +97,8 @@ def tau_w(t, xp=SCALAR) -> list:
 
 
 def delta_d(u, v, r, mode: int = 1, xp=SCALAR) -> list:
-    """Uncertain damping force Deltad(nu) (N, N, N m); enters as -Deltad (spec 4) [A].
+    """Uncertain damping force Deltad(nu) (N, N, N m); enters as -Deltad
+    (docs/usv.md#disturbances-and-uncertainty) [A].
 
     mode 1 (vector): [20 - 0.3 u v^2 + 0.4 v^2 r, 0.1 u v, 0.2 u r^2 + 0.3 u r v^3];
     mode 2 (diag-matrix): diag(those rows) nu; mode 0: zero. (:func:`deriv` inlines it.)
@@ -125,7 +131,7 @@ def model_constants(p: USVParams, ds=1.0, dmode: int = 1) -> tuple:
 def deriv(x, c, s, tau, w, q) -> tuple:
     """d/dt of x = [x, y, psi, u, v, r] (m, m, rad, m/s, m/s, rad/s): the plant's equations.
 
-    Body-frame Fossen model of spec section 3 (paper eqs. 1-2): nudot = M^-1 (tau + tau_w -
+    Body-frame Fossen model of docs/usv.md#dynamics (paper eqs. 1-2): nudot = M^-1 (tau + tau_w -
     C(nu) nu - Dbar nu - ds Deltad(nu)), etadot = R(psi) nu, with c = cos psi, s = sin psi,
     w = ds tau_w(t) (:func:`wave`) and q = :func:`model_constants`. Plain arithmetic only, so
     the one copy serves floats, ``(N,)`` arrays and the compiled kernel alike.
@@ -197,7 +203,7 @@ def _rhs_plain(sin, cos, tsin, tcos, q, ds, t, x, tau):
 
 
 def accel(c, s, nudot, nu) -> list:
-    """etaddot = R nudot + r R S nu (c = cos psi, s = sin psi), spec section 3."""
+    """etaddot = R nudot + r R S nu (c = cos psi, s = sin psi), docs/usv.md#dynamics."""
     ud, vd, rd = nudot
     u, v, r = nu
     return [c * ud - s * vd - r * (s * u + c * v), s * ud + c * vd + r * (c * u - s * v), rd]
@@ -231,7 +237,7 @@ def s_mul(w) -> tuple:
 
 
 def c_mul(p: USVParams, nu, w) -> tuple:
-    """C(nu) w (Fossen form, spec 3)."""
+    """C(nu) w (Fossen form, docs/usv.md#dynamics)."""
     c13 = -p.m22 * nu[1] - 0.5 * (p.m23 + p.m32) * nu[2]
     c23 = p.m11 * nu[0]
     return (c13 * w[2], c23 * w[2], -c13 * w[0] - c23 * w[1])

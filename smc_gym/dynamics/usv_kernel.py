@@ -48,7 +48,8 @@ _accel_c = jit.njit(usv.accel)
 
 
 def _accels(t, X, U, q):
-    """Row i: follower i's etaddot (m/s^2, m/s^2, rad/s^2) at (t, X[i]) under U[i] (spec 6)."""
+    """Row i: follower i's etaddot (m/s^2, m/s^2, rad/s^2) at (t, X[i]) under U[i]
+    (docs/usv.md#measured-acceleration)."""
     D = _f_c(t, X, U, q)
     out = np.empty((X.shape[0], 3))
     for i in range(X.shape[0]):

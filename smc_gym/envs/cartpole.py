@@ -1,4 +1,4 @@
-"""Inverted pendulum on a cart with the paper's uncertainty and disturbance (seed 004)."""
+"""Inverted pendulum on a cart with the paper's uncertainty and disturbance."""
 
 from __future__ import annotations
 
@@ -9,7 +9,7 @@ from smc_gym.config import Param
 from smc_gym.dynamics import cartpole as cp
 from smc_gym.envs.base import SMCEnv
 
-U_MAX = 50.0  # actuator limit |u| (N), spec section 4 [C]
+U_MAX = 50.0  # actuator limit |u| (N), docs/cartpole.md#actuator-limit-and-termination, chosen
 US_RANGE = (0.0, 1.5)  # uncertainty_scale="random" draws from here
 DS_RANGE = (0.0, 2.0)  # disturbance_scale="random" draws from here
 FALLEN = 0.5 * math.pi  # |theta| at which the pole has fallen (rad)
@@ -25,17 +25,17 @@ class CartPoleEnv(SMCEnv):
     """## Description
 
     The inverted pendulum on a cart of H. D. Long, "Fast Terminal Sliding Mode Control based
-    on Super-twisting Algorithm ..." (seed 004; spec ``cartpole.md``), with the paper's
+    on Super-twisting Algorithm ..." (``docs/cartpole.md``), with the paper's
     bounded model uncertainty and external disturbance. The task is to make the pole angle
     track theta_d(t) (the cart is not controlled and runs away, as in the paper).
 
     ## Dynamics
 
     ``thetaddot = f0(x) + g0(x) u + Delta_f(x) + Delta_g(x) u + d(t)`` (paper eqs. 1-3; the
-    lost eq. 1 restored as in spec section 2) and the cart equation of spec section 3, in
-    :mod:`smc_gym.dynamics.cartpole`. mc = 1 kg, m = 0.1 kg, l = 0.5 m, g = 9.81 m/s^2.
-    RK4 with ``substeps`` = 10 sub-steps per control period dt = 0.01 s, u held (ZOH);
-    Delta_f, Delta_g and d are evaluated at every RK4 stage.
+    lost eq. 1 restored as in docs/cartpole.md#states-input-and-observation) and the cart equation
+    of docs/cartpole.md#dynamics, in :mod:`smc_gym.dynamics.cartpole`. mc = 1 kg, m = 0.1 kg, l =
+    0.5 m, g = 9.81 m/s^2. RK4 with ``substeps`` = 10 sub-steps per control period dt = 0.01 s, u
+    held (ZOH); Delta_f, Delta_g and d are evaluated at every RK4 stage.
 
     ## Action Space
 
@@ -60,9 +60,9 @@ class CartPoleEnv(SMCEnv):
     ## Disturbances
 
     d(t) = ``disturbance_scale`` sin t (rad/s^2, paper); Delta_f = 0.5 (sin theta + cos
-    thetadot), Delta_g = 0.2 cos theta, both times ``uncertainty_scale`` [chosen, spec 4].
-    ``"random"`` draws the scale per episode from U[0, 1.5] (uncertainty) / U[0, 2]
-    (disturbance). The true D, Delta_f, Delta_g, d are in ``info`` only.
+    thetadot), Delta_g = 0.2 cos theta, both times ``uncertainty_scale`` [chosen,
+    docs/cartpole.md#model-uncertainty]. ``"random"`` draws the scale per episode from U[0, 1.5]
+    (uncertainty) / U[0, 2] (disturbance). The true D, Delta_f, Delta_g, d are in ``info`` only.
 
     ## Rewards
 
@@ -89,7 +89,7 @@ class CartPoleEnv(SMCEnv):
 
     ## Version History
 
-    * v0: initial release (spec cartpole.md).
+    * v0: initial release (docs/cartpole.md).
     """
 
     env_id = "smc_gym/CartPole-v0"

@@ -1,4 +1,4 @@
-"""Quanser 3-DOF Hover attitude with the paper's robustness events (seed 002)."""
+"""Quanser 3-DOF Hover attitude with the paper's robustness events."""
 
 from __future__ import annotations
 
@@ -14,13 +14,13 @@ from smc_gym.envs.base import SMCEnv
 from smc_gym.errors import ConfigError
 
 DEG = math.pi / 180.0
-TERMINATION_ANGLE = 45.0 * DEG  # |phi| or |theta| above it ends the episode (rad) [chosen, spec 2]
+TERMINATION_ANGLE = 45.0 * DEG  # |phi| or |theta| above it ends the episode (rad) [chosen, docs/hover.md#frames-states-and-units]
 TORQUE_HIGH = hv.torque_authority()  # (1.123, 1.123, 0.346) N m: each axis at 24 V (manual constants)
 IS_RANGE = (0.85, 1.15)  # inertia_scale="random" draws from here
 DS_RANGE = (0.0, 2.0)  # disturbance_scale="random" draws from here
 N_PULSES = 7
 PULSE_WIDTH = 1.0  # s
-# fixed push train of spec 4.4: (t0 [s], (roll, pitch, yaw) signs)
+# fixed push train of docs/hover.md#manual-pushes: (t0 [s], (roll, pitch, yaw) signs)
 FIXED_PUSHES = (
     (31.0, (1, 0, 0)), (33.0, (0, 1, 0)), (35.0, (0, 0, 1)), (37.0, (-1, 0, 0)),
     (39.0, (0, -1, 0)), (41.0, (0, 0, -1)), (43.0, (1, 1, 1)),
@@ -63,7 +63,7 @@ class QuanserHoverEnv(SMCEnv):
 
     Attitude of the Quanser 3 DOF Hover (a quadrotor frame on a 3-DOF pivot) as in M.
     Kahouadji et al., "Real-Time Attitude Control of 3 DOF Quadrotor UAV using Modified Super
-    Twisting Algorithm", J. Franklin Inst. 2020 (seed 002; spec ``quanser_hover.md``): make
+    Twisting Algorithm", J. Franklin Inst. 2020 (``docs/hover.md``): make
     roll, pitch and yaw track Theta_d(t) through four motor voltages, with the paper's
     robustness experiments (motor failure, added mass, manual pushes) as scenarios.
 
@@ -71,9 +71,10 @@ class QuanserHoverEnv(SMCEnv):
 
     Euler-Lagrange model ``Thetaddot = M^-1 [Psi^T Gamma_b - C Thetadot + Gamma_ext]``
     (paper eqs. 1, 3, 4) with ``M = Psi^T J Psi`` (``mass_matrix="exact"``; ``"printed"``
-    uses the printed M22, spec 3.2) and ``C = Psi^T J Psidot - Psi^T sk(J Psi Thetadot) Psi``,
-    in :mod:`smc_gym.dynamics.hover`. Motors (paper eq. 2 reconstructed, spec 3.3):
-    ``tau_phi = l Kf (V4 - V2)``, ``tau_theta = l Kf (V3 - V1)``, ``tau_psi = yaw_sign Kt (V1
+    uses the printed M22, docs/hover.md#mass-matrix-entries) and ``C = Psi^T J Psidot - Psi^T sk(J
+    Psi Thetadot) Psi``, in :mod:`smc_gym.dynamics.hover`. Motors (paper eq. 2 reconstructed,
+    docs/hover.md#thrust-and-torque-allocation): ``tau_phi = l Kf (V4 - V2)``, ``tau_theta = l Kf
+    (V3 - V1)``, ``tau_psi = yaw_sign Kt (V1
     - V2 + V3 - V4)``, V = [back, right, front, left]. Jxx = Jyy = 0.0552, Jzz = 0.1104 kg m^2,
     l = 0.1969 m, Kf = 0.1188 N/V, Kt = 0.0036 N m/V (Quanser manual; paper Table 1's values
     with ``actuator_constants="paper_table1"``). RK4, one step per control period dt = 1 ms,
@@ -108,24 +109,24 @@ class QuanserHoverEnv(SMCEnv):
     | 12-14 | Thetaddot_d(t) | rad/s^2 |
     | 15-18 | last applied voltages V1 (back), V2 (right), V3 (front), V4 (left) | V |
 
-    Measurement (spec 4.5): ``Theta_m = q round(Theta / q)``, q = 2 pi / ``encoder_counts``;
-    ``Thetadot_m,k = a Thetadot_m,k-1 + (1 - a)(Theta_m,k - Theta_m,k-1) / dt``, a =
-    exp(-wc dt), Thetadot_m,0 = 0. The true state is ``info["state"]``.
+    Measurement (docs/hover.md#measurement): ``Theta_m = q round(Theta / q)``, q = 2 pi /
+    ``encoder_counts``; ``Thetadot_m,k = a Thetadot_m,k-1 + (1 - a)(Theta_m,k - Theta_m,k-1) / dt``,
+    a = exp(-wc dt), Thetadot_m,0 = 0. The true state is ``info["state"]``.
 
     ## Disturbances
 
-    Scenario events (spec 4), each decided once per step from t_k (on from step
-    round(t_event / dt)): motor ``failed_motor`` gives 0 V for t_k >= ``motor_off_time``
-    (allocation not informed); a point mass ``added_mass`` (115 g) at the front motor tip
-    for t_k >= ``mass_time`` adds m_a diag(0, l^2, l^2) to J and the body gravity torque
+    Scenario events (docs/hover.md#disturbances-uncertainty-and-measurement), each decided once per
+    step from t_k (on from step round(t_event / dt)): motor ``failed_motor`` gives 0 V for t_k >=
+    ``motor_off_time`` (allocation not informed); a point mass ``added_mass`` (115 g) at the front
+    motor tip for t_k >= ``mass_time`` adds m_a diag(0, l^2, l^2) to J and the body gravity torque
     m_a g l [0, -c(phi)c(theta), s(phi)c(theta)]; ``pushes``: half-sine generalized torques
     ``A sin(pi (t - t0))`` on [t0, t0 + 1) s, A = ``push_amplitude`` = (0.10, 0.10, 0.03) N m,
-    the fixed train of spec 4.4 (t0 = 31, 33, ..., 43 s) or, ``push_mode="random"``, 7 pulses
-    drawn at reset (start ~ U[``push_window``], axis in {roll, pitch, yaw, all}, random sign,
-    amplitude factor U[0.5, 1.5]). ``gext_bias``: constant Gamma_ext (N m). Pushes and bias
-    are scaled by ``disturbance_scale``; true J = ``inertia_scale`` x nominal J (``"random"``
-    draws U[0.85, 1.15] / U[0, 2] per episode). ``info["disturbance"]`` (6 values, at
-    ``info["t"]``): Gamma_ext (roll, pitch, yaw; N m, Euler coordinates) and the body
+    the fixed train of docs/hover.md#manual-pushes (t0 = 31, 33, ..., 43 s) or,
+    ``push_mode="random"``, 7 pulses drawn at reset (start ~ U[``push_window``], axis in {roll,
+    pitch, yaw, all}, random sign, amplitude factor U[0.5, 1.5]). ``gext_bias``: constant Gamma_ext
+    (N m). Pushes and bias are scaled by ``disturbance_scale``; true J = ``inertia_scale`` x nominal
+    J (``"random"`` draws U[0.85, 1.15] / U[0, 2] per episode). ``info["disturbance"]`` (6 values,
+    at ``info["t"]``): Gamma_ext (roll, pitch, yaw; N m, Euler coordinates) and the body
     gravity torque of the added mass (x, y, z; N m, zero before ``mass_time``).
 
     ## Rewards
@@ -161,14 +162,15 @@ class QuanserHoverEnv(SMCEnv):
     ``mass_matrix``, ``actuator_constants``, ``voltage_limit``; a setting that neither sets is
     off: no motor lag, no motor failure, no added mass). ``variant="paper_literal"`` = printed
     M22 + Table 1 constants + no voltage limit. ``math.inf`` turns a setting off where the
-    spec writes ``None`` for "off": ``voltage_limit=math.inf`` (no clip),
-    ``encoder_counts=math.inf`` (ideal angles), ``rate_filter_wc=math.inf`` (true rates),
-    ``motor_off_time=math.inf`` / ``mass_time=math.inf`` (never, also in a scenario that
-    sets them). The string ``"none"`` is a deprecated alias of ``math.inf``.
+    original spec wrote ``None`` for "off" (docs/hover.md#code-beyond-the-spec):
+    ``voltage_limit=math.inf`` (no clip), ``encoder_counts=math.inf`` (ideal angles),
+    ``rate_filter_wc=math.inf`` (true rates), ``motor_off_time=math.inf`` / ``mass_time=math.inf``
+    (never, also in a scenario that sets them). The string ``"none"`` is a deprecated alias of
+    ``math.inf``.
 
     ## Version History
 
-    * v0: initial release (spec quanser_hover.md). Off is ``math.inf`` (``"none"`` deprecated); same
+    * v0: initial release (docs/hover.md). Off is ``math.inf`` (``"none"`` deprecated); same
       trajectories.
     """
 
@@ -204,8 +206,8 @@ class QuanserHoverEnv(SMCEnv):
         "motor_off_time": Param("float", None, "failed_motor gives 0 V for t_k >= this (s); math.inf = never", low=0.0, allow_none=True, inf_off=True),
         "added_mass": Param("float", 0.115, "point mass at the front motor tip (kg)", low=0.0, high=10.0),
         "mass_time": Param("float", None, "the added mass is attached for t_k >= this (s); math.inf = never", low=0.0, allow_none=True, inf_off=True),
-        "pushes": Param("bool", False, "half-sine manual pushes (spec 4.4)"),
-        "push_mode": Param("choice", "fixed", "fixed train of spec 4.4 or random per episode", choices=("fixed", "random")),
+        "pushes": Param("bool", False, "half-sine manual pushes (docs/hover.md#manual-pushes)"),
+        "push_mode": Param("choice", "fixed", "fixed train of docs/hover.md#manual-pushes or random per episode", choices=("fixed", "random")),
         "push_amplitude": Param("vector", (0.10, 0.10, 0.03), "pulse amplitudes roll, pitch, yaw (N m)", low=0.0, length=3),
         "push_window": Param("vector", (30.0, 44.0), "random pulse start times ~ U[a, b] (s)", low=0.0, length=2),
         "inertia_scale": Param("float", 1.0, "true J = scale x nominal J (-)", low=0.01, high=100.0, extra_choices=("random",)),
@@ -330,7 +332,9 @@ class QuanserHoverEnv(SMCEnv):
         return hover_kernel.make_batch_stepper(self._plant_constants(ep_b), n, self.dt, self.substeps)
 
     def _actuate(self, u, t, aux, ep, xp):
-        """Allocation, voltage clip, motor event and lag, decided once at t_k (spec 3.3, 4.2, 4.6).
+        """Allocation, voltage clip, motor event and lag, decided once at t_k
+        (docs/hover.md#thrust-and-torque-allocation, docs/hover.md#motor-failure,
+        docs/hover.md#actuators).
 
         aux = [Theta_m (3), Thetadot_m (3), applied V (4)]; returns the body torque of the
         applied voltages (a :class:`PlantInput`, with the added-mass decision) and aux with

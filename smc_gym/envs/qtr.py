@@ -1,4 +1,4 @@
-"""Attitude of a quad tilt-rotor in VTOL mode under inertia uncertainty, Delta M and noise (seed 000)."""
+"""Attitude of a quad tilt-rotor in VTOL mode under inertia uncertainty, Delta M and noise."""
 
 from __future__ import annotations
 
@@ -30,8 +30,8 @@ class QTRAttitudeEnv(SMCEnv):
 
     Attitude control of a quad tilt-rotor (QTR) in helicopter mode, after H. Liu, H. Wang,
     J. Sun, "Novel Logarithmic Non-Singular Terminal Sliding Mode and Its Application in
-    Attitude Control of QTR", J. Harbin Inst. Technol. 26(5), 2019 (seed 000; spec
-    ``qtr_attitude.md``). The three body moments are the input (the paper gives no actuator
+    Attitude Control of QTR", J. Harbin Inst. Technol. 26(5), 2019
+    (``docs/qtr.md``). The three body moments are the input (the paper gives no actuator
     constants); the task is to track roll/pitch/yaw commands (3 / 5 / 2 deg in the paper)
     from noisy, low-pass-filtered angle measurements only (no rate sensor).
 
@@ -40,10 +40,10 @@ class QTRAttitudeEnv(SMCEnv):
     Paper eq. 1 with the small-angle kinematics phidot = p, thetadot = q, psidot = r:
     ``xdot_(2k) = f_k(omega) + [g (u + tau_d)]_k``, in :mod:`smc_gym.dynamics.qtr`.
     ``dynamics="rigid_body"`` (default) is exactly omegadot = J^-1 (tau - omega x J omega)
-    (spec 3.1); ``"printed"`` uses the paper's printed f1, f3 and g33 = Ixz/Gamma (spec 3.2,
-    typos kept). Nominal Ixx = 4.782, Iyy = 3.258, Izz = 2.837, Ixz = 0.032 kg m^2. RK4 at
-    the control period dt = 1 ms (one sub-step), torque held (ZOH), Delta M(t) evaluated at
-    the RK4 stage times.
+    (docs/qtr.md#rigid-body-form); ``"printed"`` uses the paper's printed f1, f3 and g33 = Ixz/Gamma
+    (docs/qtr.md#printed-form, typos kept). Nominal Ixx = 4.782, Iyy = 3.258, Izz = 2.837, Ixz =
+    0.032 kg m^2. RK4 at the control period dt = 1 ms (one sub-step), torque held (ZOH), Delta M(t)
+    evaluated at the RK4 stage times.
 
     ## Action Space
 
@@ -71,8 +71,8 @@ class QTRAttitudeEnv(SMCEnv):
     ## Disturbances
 
     * Inertia: the plant uses ``inertia_scale`` x nominal on all four of Ixx, Iyy, Izz, Ixz
-      (default 1.12, i.e. +12 %, spec 4.1); ``"random"`` draws one U[0.88, 1.12] factor per
-      entry per episode. Controllers get the nominal model (``env.nominal``).
+      (default 1.12, i.e. +12 %, docs/qtr.md#inertia-uncertainty); ``"random"`` draws one U[0.88,
+      1.12] factor per entry per episode. Controllers get the nominal model (``env.nominal``).
     * Delta M(t) = [3 sin 0.9t + 6 cos 0.2t, 2 sin 0.3t + 7 cos 0.6t, 6 sin 0.7t + 2 cos 0.5t]
       times ``disturbance_scale`` (default 1, N m; ``"random"``: U[0, 2] per episode), added
       to the body torque (``disturbance_entry="torque"``) or directly to the angular
@@ -84,10 +84,10 @@ class QTRAttitudeEnv(SMCEnv):
 
     ``info["disturbance"]`` = [sigma_true (3, rad/s^2), tau_d (3)] at the info instant
     (t_(k+1), x(t_(k+1)) and the torque u_k just applied): sigma_true = f_true - f_nom +
-    (g_true - g_nom) u + g_true tau_d (spec 4.2, the composite disturbance the ESO estimates)
-    and tau_d = scale x Delta M(t) (N m; rad/s^2 for the acceleration entry).
+    (g_true - g_nom) u + g_true tau_d (docs/qtr.md#disturbance-torque, the composite disturbance the
+    ESO estimates) and tau_d = scale x Delta M(t) (N m; rad/s^2 for the acceleration entry).
     ``info["sigma_true"]`` repeats the first three. :meth:`composite_disturbance` evaluates
-    the same at any (t, x, u) (the spec's logs use (t_k, x(t_k), u_k)).
+    the same at any (t, x, u) (the logs of docs/qtr.md#metrics-and-logs use (t_k, x(t_k), u_k)).
 
     ## Rewards
 
@@ -121,7 +121,7 @@ class QTRAttitudeEnv(SMCEnv):
 
     ## Version History
 
-    * v0: initial release (spec qtr_attitude.md). ``torque_limit=None`` now means the scenario's
+    * v0: initial release (docs/qtr.md). ``torque_limit=None`` now means the scenario's
       value; no clip is ``math.inf`` (``"none"`` deprecated); same default trajectories.
     """
 

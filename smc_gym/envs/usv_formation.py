@@ -1,4 +1,4 @@
-"""USV leader-follower formation: a PettingZoo parallel env (seed 003, spec usv_formation.md).
+"""USV leader-follower formation: a PettingZoo parallel env (docs/usv.md).
 
 Import it PettingZoo-style: ``from smc_gym.envs import usv_formation_v0`` and call
 ``usv_formation_v0.parallel_env(...)``; the class below is the parallel env itself.
@@ -54,13 +54,13 @@ class USVFormationParallelEnv(EpisodeStep, ParallelEnv):
 
     Leader-follower formation of fully actuated unmanned surface vehicles, after D. Wang, M.
     Kong, G. Zhang, X. Liang, "Adaptive Second-Order Fast Terminal Sliding-Mode Formation
-    Control for Unmanned Surface Vehicles", J. Mar. Sci. Eng. 10 (2022) 1782 (seed 003; spec
-    ``usv_formation.md``). The leader L is a virtual reference on a circle; the followers
+    Control for Unmanned Surface Vehicles", J. Mar. Sci. Eng. 10 (2022) 1782
+    (``docs/usv.md``). The leader L is a virtual reference on a circle; the followers
     ``usv_1 ... usv_N`` are simulated vessels and the agents. Each follower must hold its
     slot ``eta_L + E_iL`` using only what its in-neighbours on the communication graph send
-    it: the generalised error ``z_i = eta_i - sum_j w_ij (eta_j + E_ij)`` (spec section 2,
-    w_ij = a_ij / d_i) must go to zero. Graph, offsets and N are scenario data
-    (:mod:`smc_gym.scenarios.usv`).
+    it: the generalised error ``z_i = eta_i - sum_j w_ij (eta_j + E_ij)``
+    (docs/usv.md#graph-and-formation-errors, w_ij = a_ij / d_i) must go to zero. Graph, offsets and
+    N are scenario data (:mod:`smc_gym.scenarios.usv`).
 
     | Import             | `from smc_gym.envs import usv_formation_v0`                 |
     |--------------------|-------------------------------------------------------------|
@@ -76,7 +76,7 @@ class USVFormationParallelEnv(EpisodeStep, ParallelEnv):
 
     ## Dynamics
 
-    Fossen 3-DOF model per follower (paper eqs. 1-2, restored in spec section 3):
+    Fossen 3-DOF model per follower (paper eqs. 1-2, restored in docs/usv.md#dynamics):
     ``etadot = R(psi) nu``, ``M nudot + C(nu) nu + Dbar nu + Deltad(nu) = tau + tau_w(t)``,
     m11 = 200 kg, m22 = 250 kg, m33 = 80 kg m^2, d11 = 70 kg/s, d22 = 100 kg/s,
     d33 = 50 kg m^2/s (:mod:`smc_gym.dynamics.usv`). Control period dt = 0.01 s; RK4 with
@@ -115,17 +115,17 @@ class USVFormationParallelEnv(EpisodeStep, ParallelEnv):
     | 12+12D | t | s |
 
     For the paper's two followers (D = 2): 37 floats; slot 0 is the leader, slot 1 the
-    other follower (spec section 2 lists 31 of them; the 6 flags/weights are added [C]).
-    ``state()`` (centralised critics): followers' [eta_i, nu_i] (6 N), z_i (3 N), eta_L,
+    other follower (docs/usv.md#observation-and-action lists 31 of them; the 6 flags/weights are
+    added [C]). ``state()`` (centralised critics): followers' [eta_i, nu_i] (6 N), z_i (3 N), eta_L,
     etadot_L, etaddot_L (9), t (1).
 
     ## Disturbances
 
     tau_w(t) = [100 + 50 sin(0.02 t) cos t, 200 + 50 sin(0.03 t) cos(0.8 t), 50 cos(0.01 t)]
     (N, N, N m, body frame) and Deltad(nu) (``deltaD_mode`` "vector" (default), "diag-matrix"
-    or "off"; spec section 4), both times ``disturbance_scale`` (1 = paper, 0 = nominal,
-    "random" = U[0, 2] per episode). Controllers never observe them; ``infos[agent]
-    ["disturbance"]`` = [tau_w (3), Deltad (3)] for logging.
+    or "off"; docs/usv.md#disturbances-and-uncertainty), both times ``disturbance_scale`` (1 =
+    paper, 0 = nominal, "random" = U[0, 2] per episode). Controllers never observe them;
+    ``infos[agent] ["disturbance"]`` = [tau_w (3), Deltad (3)] for logging.
 
     ## Rewards
 
@@ -163,7 +163,7 @@ class USVFormationParallelEnv(EpisodeStep, ParallelEnv):
 
     ## Version History
 
-    * v0: initial release (spec usv_formation.md).
+    * v0: initial release (docs/usv.md).
     """
 
     # render_fps = 1 / dt (one frame per step plays in real time; smc_gym.render.RealTimeMetadata)
@@ -180,7 +180,7 @@ class USVFormationParallelEnv(EpisodeStep, ParallelEnv):
         "disturbance_scale": Param(
             "float", 1.0, "scale of tau_w and Deltad (-)", low=0.0, high=10.0, extra_choices=("random",)
         ),
-        "deltaD_mode": Param("choice", "vector", "reading of Deltad (spec 4, 8.4)", choices=dyn.DELTAD_MODES),
+        "deltaD_mode": Param("choice", "vector", "reading of Deltad (docs/usv.md#disturbances-and-uncertainty, docs/usv.md#uncertain-damping)", choices=dyn.DELTAD_MODES),
     }
 
     def __init__(
@@ -263,7 +263,8 @@ class USVFormationParallelEnv(EpisodeStep, ParallelEnv):
         return dyn.make_rhs(self._true, ep.disturbance_scale, ep.deltad_mode, xp, SCALAR, memo=True)
 
     def _measure_acc(self, t: float, x: list, u: list) -> list:
-        """a_i = etaddot_i at (t, x) under the applied u (true acceleration, spec 6)."""
+        """a_i = etaddot_i at (t, x) under the applied u (true acceleration,
+        docs/usv.md#measured-acceleration)."""
         return measured_accel(self._f, t, x, u, SCALAR)
 
     # ----------------------------------------------------------------------------- API
@@ -405,7 +406,8 @@ class USVFormationParallelEnv(EpisodeStep, ParallelEnv):
 
     def _observations(self) -> np.ndarray:
         """Every agent's observation at t_k in one flat array (agent order; layout in the
-        class docstring), and each z_i (spec 2) into ``self._z`` (:meth:`FormationTask.observe`)."""
+        class docstring), and each z_i (docs/usv.md#graph-and-formation-errors) into ``self._z``
+        (:meth:`FormationTask.observe`)."""
         flat, self._z = self.task.observe(self._x, self._acc, self._lead, self._t, self._consts, SCALAR)
         return np.array(flat, dtype=np.float64)
 

@@ -18,7 +18,7 @@ class USVFormationGymEnv(gym.Env):
     """## Description
 
     The USV leader-follower formation of :class:`~smc_gym.envs.usv_formation.
-    USVFormationParallelEnv` (seed 003; see its env card for the dynamics, disturbances,
+    USVFormationParallelEnv` (see its env card for the dynamics, disturbances,
     per-agent observation layout and rewards) as one Gymnasium env that controls all N
     followers at once (a centralised controller, or the stacked paper controllers:
     ``agents.make_policy("usv/asofntsmc", env)``).
@@ -58,7 +58,7 @@ class USVFormationGymEnv(gym.Env):
 
     ## Version History
 
-    * v0: initial release (spec usv_formation.md).
+    * v0: initial release (docs/usv.md).
     """
 
     # render_fps = 1 / dt of the parallel env (one frame per step plays in real time)

@@ -1,7 +1,7 @@
 """The USV formation task, written once: observation layout, formation error z, reward.
 
-The plant is n followers with state ``(n, 6)`` each ``[x, y, psi, u, v, r]`` (spec 3). The
-parallel env (:mod:`smc_gym.envs.usv_formation`), its single-agent view
+The plant is n followers with state ``(n, 6)`` each ``[x, y, psi, u, v, r]`` (docs/usv.md#dynamics).
+The parallel env (:mod:`smc_gym.envs.usv_formation`), its single-agent view
 (:mod:`smc_gym.envs.usv_single`) and the vector env (:mod:`smc_gym.envs.usv_vector`) are
 views over the functions here, evaluated with a backend ``xp`` (:mod:`smc_gym.backend`):
 
@@ -21,7 +21,7 @@ from dataclasses import dataclass
 from smc_gym.backend import SCALAR
 from smc_gym.dynamics import usv as dyn
 
-TAU_MAX = (2500.0, 2500.0, 1000.0)  # actuator limits |tau_u|, |tau_v| (N), |tau_r| (N m), spec 4 [C]
+TAU_MAX = (2500.0, 2500.0, 1000.0)  # actuator limits |tau_u|, |tau_v| (N), |tau_r| (N m), docs/usv.md#actuator-limits-and-options, chosen
 DS_RANGE = (0.0, 2.0)  # disturbance_scale="random" draws from here
 Z_SCALE = (1.0, 1.0, 0.2)  # reward normalisation of z_i (m, m, rad) [C]
 EFFORT_WEIGHT = 0.01  # reward weight of sum_c (tau_c / tau_max_c)^2 [C]
@@ -51,7 +51,7 @@ class USVEpisode:
 
 @dataclass(frozen=True)
 class USVNominal:
-    """What a follower's controller may know besides its observation (spec section 6).
+    """What a follower's controller may know besides its observation (docs/usv.md#controllers).
 
     ``params``: the nominal vessel model (identical for every follower). ``neighbours[i]``:
     the in-neighbour nodes of follower i in slot order (0 = leader L, j = follower j), with
@@ -92,8 +92,8 @@ class USVNominal:
 
 
 def measured_accel(f, t, x, u, xp=SCALAR) -> list:
-    """a_i = etaddot_i at (t, x) under the applied u: the true acceleration (spec 6) from the
-    plant's right-hand side ``f``."""
+    """a_i = etaddot_i at (t, x) under the applied u: the true acceleration
+    (docs/usv.md#measured-acceleration) from the plant's right-hand side ``f``."""
     xd = f(t, x, u)
     return dyn.accel(xp.cos(x[2]), xp.sin(x[2]), (xd[3], xd[4], xd[5]), (x[3], x[4], x[5]))
 
@@ -146,11 +146,12 @@ class FormationTask:
         ``xs[i]``/``accs[i]``: follower i's state (6) and measured acceleration (3) components;
         ``lead``: (eta_L, etadot_L, etaddot_L, etadddot_L); ``consts``: :meth:`constants`.
         Returns ``(flat, zs)``: the flat list of all agents' observation components and
-        z_i = eta_i - sum_j w_ij (eta_j + E_ij) per follower (spec 2)."""
+        z_i = eta_i - sum_j w_ij (eta_j + E_ij) per follower
+        (docs/usv.md#graph-and-formation-errors)."""
         nodes = [lead[:3]]  # (eta, etadot, a) of node j: 0 = the leader, j = follower j
         cos, sin = xp.cos, xp.sin
         for x, a in zip(xs, accs):
-            c, s = cos(x[2]), sin(x[2])  # etadot = R(psi) nu, body to earth (spec 3)
+            c, s = cos(x[2]), sin(x[2])  # etadot = R(psi) nu, body to earth (docs/usv.md#dynamics)
             nodes.append((x[:3], [c * x[3] - s * x[4], s * x[3] + c * x[4], x[5]], a))
         tail = [*lead[3], t]
         layout, pads = consts
