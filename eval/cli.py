@@ -1,5 +1,7 @@
 """Thin CLI: ``smc-eval leaderboard [options]`` parses a dataclass of arguments and calls
-:func:`eval.leaderboard.run_leaderboard`, then prints the ranking tables (rich)."""
+:func:`eval.leaderboard.run_leaderboard`, then prints the ranking tables (rich);
+``smc-eval site --out DIR`` rebuilds ``DIR/index.html`` (:func:`eval.site.write_site`) from an
+existing results folder without running any episode."""
 
 from __future__ import annotations
 
@@ -18,13 +20,13 @@ class LeaderboardArgs:
     """Episodes (seeds) per stochastic scenario, an integer in [1, 1000]; deterministic scenarios
     always run once (default: each protocol's own count; 1 with --quick)."""
     suite: str = "all"
-    """Which scenarios: "paper" (the spec's paper scenarios), "heldout" (randomised, held-out
-    seeds 100000+i) or "all"."""
+    """Which scenarios: "paper" (the paper scenarios, docs/envs.md#scenarios), "heldout"
+    (randomised, held-out seeds 100000+i) or "all"."""
     policy: list[str] = field(default_factory=list)
     """User checkpoints NAME=PATH[:ENV_ID], one or more (SB3 zip, loaded without running code;
     ENV_ID may be a ...Residual-v0 id; more settings from a plain-JSON sidecar <zip>.json)."""
     out: str = "results/leaderboard"
-    """Output directory (leaderboard.md/.csv/.json, plots/, cache/)."""
+    """Output directory (leaderboard.md/.csv/.json, index.html, plots/, cache/, trajectories/)."""
     quick: bool = False
     """Smoke run: every env and entry, one seed per scenario, shortened horizons (< 1 min)."""
     workers: int | None = None
@@ -82,6 +84,10 @@ def build_parser() -> argparse.ArgumentParser:
             lb.add_argument(flag, default=None, metavar="ADDR", help=h)
         else:
             lb.add_argument(flag, default=f.default, help=h + f" (default: {f.default})")
+    st = sub.add_parser("site", help="rebuild index.html (the leaderboard as a web page) of an existing results "
+                        "folder, without running episodes")
+    st.add_argument("--out", default="results/leaderboard", help="results folder written by `smc-eval leaderboard` "
+                    "(default: results/leaderboard)")
     return p
 
 
@@ -109,15 +115,37 @@ def print_tables(result, console=None) -> None:
             con.print(tab)
     h = result.header
     con.print(f"{result.n_tasks} episodes ({result.n_cached} from cache) in {h['wall_time_s']:.1f} s; "
-              f"files in {result.out}/ (leaderboard.md, .csv, .json, plots/)")
+              f"files in {result.out}/ (leaderboard.md, .csv, .json, index.html, plots/)")
 
 
 def _sigterm(signum, frame):  # a terminated run exits like Ctrl-C: old results stay intact
     raise KeyboardInterrupt
 
 
+def site_main(out: str) -> int:
+    """``smc-eval site --out DIR``: 0 and the page's path, or 2 when DIR holds no (readable)
+    leaderboard.json."""
+    import json
+
+    from eval.site import write_site
+
+    try:
+        page = write_site(out)
+    except FileNotFoundError as exc:
+        print(f"smc-eval: error: {' '.join(str(exc).split())}", file=sys.stderr)
+        return 2
+    except (json.JSONDecodeError, UnicodeDecodeError, KeyError, TypeError, AttributeError) as exc:
+        print(f"smc-eval: error: {out}/leaderboard.json cannot be read as a leaderboard "
+              f"({type(exc).__name__}: {' '.join(str(exc).split())[:200]})", file=sys.stderr)
+        return 2
+    print(page)
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     ns = build_parser().parse_args(argv)
+    if ns.command == "site":
+        return site_main(ns.out)
     args = LeaderboardArgs(**{f.name: getattr(ns, f.name) for f in dataclasses.fields(LeaderboardArgs)})
     from eval.leaderboard import LeaderboardConfig, LeaderboardError, run_leaderboard
 

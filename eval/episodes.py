@@ -5,9 +5,9 @@ building the env or the policy, during the rollout, or a NaN metric gives a resu
 ``status = "error"`` and the message, so the rest of the leaderboard still completes.
 
 Metric definitions (all from :mod:`smc_gym.metrics` where it has them; ``e`` is the error
-signal of the env's protocol, sampled as its spec says, see :class:`eval.protocol.EnvProtocol`;
-``T`` is the horizon, ``K`` the steps actually run, ``u_k`` the physical control applied over
-``[t_k, t_(k+1))``):
+signal of the env's protocol, sampled as its plant page (docs/<plant>.md) says, see
+:class:`eval.protocol.EnvProtocol`; ``T`` is the horizon, ``K`` the steps actually run, ``u_k`` the
+physical control applied over ``[t_k, t_(k+1))``):
 
 ============== ==============================================================================
 iae            sum_c dt sum_k |e_c|
@@ -15,18 +15,19 @@ ise            sum_c dt sum_k e_c^2
 mqe            sum_c mean_k e_c^2
 rms_ss         steady-state RMS: sqrt(sum_c mean e_c^2) over the samples with t >= ss_from T
                (t >= 5 s of 10 s for the cart-pole and 10 s of 20 s for the QTR, as in
-               their specs; the last third for the USV)
+               docs/cartpole.md#metrics-and-sampling and docs/qtr.md#metrics-and-logs; the last
+               third for the USV)
 settling_time  t of the first sample after the last one with max_c |e_c| > settle_tol; inf
                when the last sample is outside the band
 overshoot      constant references only (else empty): max over channels of
                max(0, max_k (y_k - r) sign(r - y_0)) / |r - y_0| * 100 %, i.e. how far the
                response goes past the target, as a percentage of the initial distance; equals
-               the spec's max(0, max(y/r) - 1) 100 % when y_0 = 0 (QTR), and is also defined
-               for regulation to 0 from y_0 != 0 (cart-pole case 1, hover stabilisation),
-               where smc_gym.metrics.overshoot returns 0
+               the max(0, max(y/r) - 1) 100 % of docs/qtr.md#metrics-and-logs when y_0 = 0 (QTR),
+               and is also defined for regulation to 0 from y_0 != 0 (cart-pole case 1, hover
+               stabilisation), where smc_gym.metrics.overshoot returns 0
 ci             chattering index sum_(k>=1) |u_k - u_(k-1)| / (K dt) per channel, then summed
-               (cart-pole, QTR), averaged over the motors (hover spec) or summed after
-               division by each channel's limit (USV spec)
+               (cart-pole, QTR), averaged over the motors (docs/hover.md#metrics-and-logs) or summed
+               after division by each channel's limit (docs/usv.md#metrics-and-sampling)
 energy         sum_c dt sum_k u_c^2
 peak_u         max_(k,c) |u_c|
 sat_time       dt * #{k : some |u_c| >= limit_c (1 - 1e-9)}
@@ -134,7 +135,8 @@ def _step_overshoot(y: np.ndarray, r: np.ndarray) -> float | None:
 
 
 def episode_metrics(traj, proto: EnvProtocol, env, scenario) -> dict[str, float | None]:
-    """Generic metrics (module docstring) plus the cheap paper-specific ones of spec 7."""
+    """Generic metrics (module docstring) plus the cheap paper-specific ones (the claims section of
+    each docs/<plant>.md)."""
     from smc_gym.scenarios.base import ConstantReference
 
     base = env.unwrapped
@@ -180,14 +182,15 @@ def _window(ts: np.ndarray, a: float, b: float = math.inf) -> np.ndarray:
 
 
 def _paper_metrics(proto, traj, e, ts, u, names, T, scenario, y_all, r_all) -> dict[str, float | None]:
-    """The cheap metrics of each spec's section 7 (names prefixed by nothing, documented in
+    """The cheap metrics of each plant page's claims section (names prefixed by nothing, documented in
     :data:`PAPER_METRICS`)."""
     from smc_gym.scenarios.base import ConstantReference
 
     out: dict[str, float | None] = {}
     dt = float(traj.dt)
     if proto.plant == "cartpole":
-        # TV of edot over t >= T/2 (spec C4), final |x_c| (reported, not scored)
+        # TV of edot over t >= T/2 (C4 in docs/cartpole.md#claim-table), final |x_c| (reported, not
+        # scored)
         th_dot = np.asarray(traj.states, dtype=np.float64)[1:, 1]
         thd_dot = np.asarray(traj.observations, dtype=np.float64)[1:, 5]
         w = _window(ts, 0.5 * T)
@@ -227,7 +230,7 @@ def _paper_metrics(proto, traj, e, ts, u, names, T, scenario, y_all, r_all) -> d
 PAPER_METRICS: dict[str, tuple[tuple[str, str, str], ...]] = {
     # plant -> (name, unit, description)
     "cartpole": (
-        ("tv_edot_ss", "rad/s", "total variation of edot = thetadot - thetadot_d over t >= T/2 (spec C4)"),
+        ("tv_edot_ss", "rad/s", "total variation of edot = thetadot - thetadot_d over t >= T/2 (C4 in docs/cartpole.md#claim-table)"),
         ("final_abs_xc", "m", "final |x_c| (reported, not scored)"),
     ),
     "qtr": tuple(
@@ -235,8 +238,8 @@ PAPER_METRICS: dict[str, tuple[tuple[str, str, str], ...]] = {
         for nm in ("roll", "pitch", "yaw")
         for k, unit, desc in (
             ("ise", "deg^2 s", "ISE of one channel"),
-            ("max_e_ss", "deg", "max |e| on [T/2, T] (spec: [10, 20] s)"),
-            ("tv_u", "N m", "TV(u) = sum_(k>=1) |u_k - u_(k-1)| (spec T2)"),
+            ("max_e_ss", "deg", "max |e| on [T/2, T] (docs/qtr.md#acceptance-tests: [10, 20] s)"),
+            ("tv_u", "N m", "TV(u) = sum_(k>=1) |u_k - u_(k-1)| (T2 in docs/qtr.md#acceptance-tests)"),
             ("overshoot", "%", "max(0, max(angle/xd) - 1) 100 (step scenarios)"),
             ("t90", "s", "first t_k with angle >= 0.9 xd (step scenarios)"),
         )
@@ -249,8 +252,8 @@ PAPER_METRICS: dict[str, tuple[tuple[str, str, str], ...]] = {
             ("max_e_ss", "deg", "max |e| on [T/2, T]"),
         )
     ) + (
-        ("effort", "V^2", "mean over rows and motors of V^2 (spec 7)"),
-        ("t_last_out_1deg", "s", "last t_k with |e| > 1 deg on any axis (spec settling time)"),
+        ("effort", "V^2", "mean over rows and motors of V^2 (docs/hover.md#metrics-and-logs)"),
+        ("t_last_out_1deg", "s", "last t_k with |e| > 1 deg on any axis (the settling time of docs/hover.md#acceptance-tests)"),
     ),
     "usv": tuple(
         (k.format(i=i), "s", d.format(i=i))
@@ -273,6 +276,12 @@ def metric_units(proto: EnvProtocol) -> dict[str, str]:
     for name, unit, _ in PAPER_METRICS.get(proto.plant, ()):
         units[name] = unit
     return units
+
+
+def metric_names(proto: EnvProtocol) -> list[str]:
+    names = [proto.primary] + [m for m in GENERIC_METRICS if m != proto.primary]
+    names += [n for n, _, _ in PAPER_METRICS.get(proto.plant, ())]
+    return names
 
 
 # ------------------------------------------------------------------------------ running
@@ -306,7 +315,8 @@ def make_entry_policy(task: EpisodeTask, env):
     return agents.make_policy(task.entry, env)
 
 
-def _trace(traj, proto: EnvProtocol, env) -> dict:
+def _trace(traj, proto: EnvProtocol, env, points: int | None = TRACE_POINTS) -> dict:
+    """The plotted trace of an episode (``points=None``: only its labels)."""
     _, y, r, names = error_signal(traj, proto, env)
     u = control_signal(traj, proto)
     K = traj.n_steps
@@ -325,8 +335,11 @@ def _trace(traj, proto: EnvProtocol, env) -> dict:
         else:
             acts = tuple(getattr(base, "action_names", ()) or ())
             unames = list(acts) if len(acts) == m else [f"u{c + 1} [{proto.control_unit}]" for c in range(m)]
+    ylabels = [f"{n} [{un}]" for n, un in zip(names, yunits)]
+    if points is None:
+        return {"ylabels": ylabels, "ulabels": unames}
     return {
-        "ylabels": [f"{n} [{un}]" for n, un in zip(names, yunits)],
+        "ylabels": ylabels,
         "ulabels": unames,
         "t": np.round(traj.t[idx], 9).tolist(),
         "y": y[idx].tolist(),
@@ -337,8 +350,59 @@ def _trace(traj, proto: EnvProtocol, env) -> dict:
     }
 
 
+# disturbance channels of info["disturbance"] per plant (the env cards): name [unit]
+_DIST_LABELS: dict[str, tuple[str, ...]] = {
+    "cartpole": ("D [rad/s^2]", "Delta_f [rad/s^2]", "Delta_g u [rad/s^2]", "d [rad/s^2]"),
+    "qtr": tuple(f"sigma_{c} [rad/s^2]" for c in ("roll", "pitch", "yaw"))
+    + tuple(f"tau_d_{c} [N m]" for c in ("roll", "pitch", "yaw")),
+    "hover": tuple(f"Gamma_ext_{c} [N m]" for c in ("roll", "pitch", "yaw"))
+    + tuple(f"tau_mass_{c} [N m]" for c in ("x", "y", "z")),
+}
+
+
+def _dist_labels(plant: str, nd: int) -> list[str]:
+    if plant == "usv":  # per follower [tau_w (3), Deltad (3)], body frame
+        per = [f"{k}_{c}{{i}} [{un}]" for k in ("tau_w", "Deltad") for c, un in (("u", "N"), ("v", "N"), ("r", "N m"))]
+        labels = [lab.format(i=i + 1) for i in range(nd // 6) for lab in per]
+    else:
+        labels = list(_DIST_LABELS.get(plant, ()))
+    return labels if len(labels) == nd else [f"d{c + 1}" for c in range(nd)]
+
+
+def episode_trajectory(traj, proto: EnvProtocol, env, task: EpisodeTask, scenario) -> dict:
+    """The decimated trajectory of an episode (:mod:`eval.trajectories`) as a dict of small
+    numpy arrays, lists and plain values (what a worker returns; the driver writes the npz)."""
+    from eval import trajectories
+
+    tr = _trace(traj, proto, env, points=None)
+    e_all = error_signal(traj, proto, env)[0]
+    d = np.asarray(traj.disturbances, dtype=np.float64)
+    d = d.reshape(d.shape[0], -1)
+    xy = xy_ref = None
+    xy_labels: list[str] = []
+    if proto.plant == "usv":
+        st = np.asarray(traj.states, dtype=np.float64)
+        ref = np.asarray(traj.references, dtype=np.float64)
+        nf = ref.shape[1] // 3
+        off = np.asarray(scenario.offsets, dtype=np.float64)[0]
+        lead = ref[:, 0:2] - off[:2]  # eta_L = (eta_L + E_1L) - E_1L
+        fol = [st[:, 6 * i: 6 * i + 2] for i in range(nf)]
+        xy = np.stack([lead] + fol, axis=1)
+        xy_ref = np.stack([lead] + [ref[:, 3 * i: 3 * i + 2] for i in range(nf)], axis=1)
+        xy_labels = ["leader"] + [f"follower {i + 1}" for i in range(nf)]
+    meta = {"env_id": task.env_id, "suite": task.suite, "suite_version": task.suite_version,
+            "scenario": task.scenario, "scenario_version": task.scenario_version, "entry": task.entry,
+            "seed": task.seed, "key": task.key(), "commit": task.fingerprint.get("commit", "")}
+    z = trajectories.make(traj.t, e_all, control_signal(traj, proto), d, error_labels=tr["ylabels"],
+                          control_labels=tr["ulabels"], disturbance_labels=_dist_labels(proto.plant, d.shape[1]),
+                          terminated=bool(traj.terminated or traj.diverged), meta=meta, xy=xy, xy_labels=xy_labels,
+                          xy_ref=xy_ref)
+    return trajectories.as_dict(z)
+
+
 def run_episode(task: EpisodeTask) -> dict:
-    """Run one episode; return ``{"key", "task", "status", "error", "metrics", "trace"}``."""
+    """Run one episode; return ``{"key", "task", "status", "error", "metrics", "trace",
+    "trajectory"}`` (``trajectory``: :func:`episode_trajectory` of an episode that completed)."""
     from smc_gym.rollout import rollout
     from smc_gym.scenarios import get_scenario
 
@@ -363,6 +427,11 @@ def run_episode(task: EpisodeTask) -> dict:
         res["metrics"] = m
         if task.record:
             res["trace"] = _trace(traj, proto, env)
+        try:  # the page's data: its failure never changes the episode's numbers
+            res["trajectory"] = episode_trajectory(traj, proto, env, task, scenario)
+        except Exception as exc:  # noqa: BLE001
+            res["trajectory"] = None
+            res["trajectory_error"] = " ".join(f"{type(exc).__name__}: {exc}".split())[:400]
     except Exception as exc:  # noqa: BLE001 - every failure of an entry is recorded, never raised
         res["status"] = "error"
         msg = f"{type(exc).__name__}: {exc}".strip()

@@ -22,25 +22,20 @@ checkpoint that cannot act in its env raises :class:`InvalidArgument` naming it.
 scored nothing (every entry failed, or every env was unavailable) raises :class:`NothingScored`
 and leaves the previous result files as they were.
 
-Cache files carry ``digest`` = sha256 over a canonical JSON of their content and the task key
-(:func:`cache_digest`; a guard against corruption and casual edits, not a signature). On
-``--resume`` an entry that cannot be read, fails its digest, has no digest (older caches), or
-holds impossible metrics (:func:`impossible_metrics`) is recomputed with a warning naming the
-file.
+The cache and its checks are :mod:`eval.cache` (each completed episode also leaves its
+trajectory, ``<out>/trajectories/<key>.npz``, for the web page ``index.html`` written with the
+reports by :func:`eval.site.write_site`); the argument checks and the plan are
+:mod:`eval.planning`. Their public names are importable from here.
 """
 
 from __future__ import annotations
 
 import concurrent.futures as cf
 import dataclasses
-import hashlib
-import json
 import math
 import multiprocessing as mp
 import os
-import subprocess
 import sys
-import tempfile
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -49,302 +44,36 @@ from typing import Any
 
 import numpy as np
 
-from eval.episodes import (
-    GENERIC_METRICS,
-    PAPER_METRICS,
-    EpisodeTask,
-    make_entry_policy,
-    make_env,
-    metric_units,
-    run_episode,
+from eval.cache import (  # noqa: F401 - re-exported: eval.leaderboard is the public module
+    _jsonable,
+    _unjson,
+    cache_digest,
+    cache_dir,
+    check_cached,
+    impossible_metrics,
+    load_cached,
+    store,
 )
-from eval.protocol import MAX_EPISODES, PROTOCOLS, SUITES, EnvProtocol, suite_seeds
-from smc_gym import atomic
-
-REPO_ROOT = Path(__file__).resolve().parents[1]
-
-
-@dataclass
-class LeaderboardConfig:
-    envs: list[str] | None = None  # env ids (or plant names); None: every importable env
-    episodes: int | None = None  # seeds per stochastic scenario; None: the protocol's default
-    suite: str = "all"  # "paper", "heldout" or "all"
-    policies: list[str] = field(default_factory=list)  # NAME=PATH[:ENV_ID]
-    out: str = "results/leaderboard"
-    quick: bool = False
-    workers: int | None = None
-    resume: bool = False
-    plots: bool = True
-    backend: str = "local"  # "local" (a process pool) or "ray" (eval.ray_backend)
-    address: str | None = None  # Ray cluster address (backend "ray"); None: RAY_ADDRESS or a local Ray
-
-
-class LeaderboardError(Exception):
-    """A run refused or abandoned with a one-line reason; ``exit_code`` for the CLI."""
-
-    exit_code = 1
-
-
-class InvalidArgument(LeaderboardError, ValueError):
-    """An argument (or a user entry, or ``--out``) that cannot work; found before any episode."""
-
-    exit_code = 2
-
-
-class NothingScored(LeaderboardError, RuntimeError):
-    """The run scored no entry: the previous result files are left as they were."""
-
-    exit_code = 1
-
-
-def _one_line(exc: BaseException | str) -> str:
-    return " ".join(str(exc).split())
-
-
-# ----------------------------------------------------------------------- code identity
-def _git(*args: str) -> str | None:
-    try:
-        r = subprocess.run(["git", *args], cwd=REPO_ROOT, capture_output=True, timeout=20, check=False)
-    except (OSError, subprocess.SubprocessError):
-        return None
-    return r.stdout.decode("utf-8", "replace") if r.returncode == 0 else None
-
-
-def code_fingerprint() -> dict:
-    """Package version, git commit ("unknown" outside git) and a hash of uncommitted changes
-    to tracked files (so a cache never serves results of different code as current).
-
-    ``SMC_EVAL_COMMIT`` in the environment replaces both (the tests pin it, because other
-    people commit to the same checkout while they run)."""
-    import smc_gym
-
-    pinned = os.environ.get("SMC_EVAL_COMMIT")  # pins the code identity (tests in a live checkout)
-    head = pinned or _git("rev-parse", "HEAD")
-    commit = head.strip() if head else "unknown"
-    diff = _git("diff", "HEAD", "--", "smc_gym", "agents", "eval") if head and not pinned else None
-    dirty = hashlib.sha256(diff.encode()).hexdigest()[:16] if diff else ""
-    return {"version": smc_gym.__version__, "commit": commit, "tree": dirty}
-
-
-# ------------------------------------------------------------------------------ planning
-@dataclass
-class EnvPlan:
-    proto: EnvProtocol
-    status: str  # "ok" or the error that made the env unavailable
-    entries: list[str]
-    entry_sources: dict[str, dict]
-    scenarios: dict[str, list[str]]  # suite -> scenario names (that exist)
-    missing_scenarios: dict[str, list[str]]
-    scenario_versions: dict[str, str]
-    seeds: dict[tuple[str, str], list[int]]  # (suite, scenario) -> seeds
-    duration: float | None
-    stochastic: dict[str, bool]
-
-
-def _select_envs(envs: list[str] | None) -> list[EnvProtocol]:
-    if not envs:
-        return list(PROTOCOLS.values())
-    out: list[EnvProtocol] = []
-    by_plant = {p.plant: p for p in PROTOCOLS.values()}
-    for e in envs:
-        if e in PROTOCOLS:
-            p = PROTOCOLS[e]
-        elif e in by_plant:
-            p = by_plant[e]
-        else:
-            raise InvalidArgument(f"--envs: unknown env {e!r}; valid: env ids {list(PROTOCOLS)} or plants {list(by_plant)}")
-        if p not in out:  # "cartpole smc_gym/CartPole-v0" is one env
-            out.append(p)
-    return out
-
-
-def _check_count(flag: str, v: Any, hi: int | None = None) -> None:
-    ok = not isinstance(v, bool) and isinstance(v, int) and v >= 1 and (hi is None or v <= hi)
-    if not ok:
-        rng = f"in [1, {hi}]" if hi is not None else ">= 1"
-        raise InvalidArgument(f"{flag} must be an integer {rng}, got {v!r}")
-
-
-def validate_config(cfg: LeaderboardConfig) -> tuple[list[EnvProtocol], list]:
-    """Check every argument without running anything: the selected protocols and the resolved
-    user entries, or :class:`InvalidArgument` naming the argument."""
-    from eval.checkpoints import parse_policy_arg, resolve_user_entry
-
-    if cfg.suite not in ("paper", "heldout", "all"):
-        raise InvalidArgument(f"--suite must be 'paper', 'heldout' or 'all', got {cfg.suite!r}")
-    if cfg.episodes is not None:
-        _check_count("--episodes", cfg.episodes, MAX_EPISODES)
-    if cfg.workers is not None:
-        _check_count("--workers", cfg.workers)
-    if cfg.backend not in ("local", "ray"):
-        raise InvalidArgument(f"--backend must be 'local' or 'ray', got {cfg.backend!r}")
-    if cfg.address and cfg.backend != "ray":
-        raise InvalidArgument("--address needs --backend ray")
-    if cfg.backend == "ray":
-        from eval.ray_backend import ray_installed  # checks without importing Ray
-
-        if not ray_installed():
-            raise InvalidArgument("--backend ray needs Ray: pip install -c constraints.txt '.[ray]'")
-    protos = _select_envs(cfg.envs)
-    evaluated = {p.env_id: p for p in protos}
-    registered: set[str] = set()
-    try:
-        import agents
-
-        for p in protos:
-            registered.update(agents.list_policies(p.plant))
-    except Exception:  # noqa: BLE001 - an env whose agents do not import is reported by plan_env
-        pass
-    names: list[str] = []
-    for arg in cfg.policies:  # the names first: cheap, and independent of the files
-        try:
-            name = parse_policy_arg(arg)[0]
-        except ValueError as exc:
-            raise InvalidArgument(_one_line(exc)) from exc
-        if name in names:
-            raise InvalidArgument(f"--policy {name}: the name is given twice; give each --policy its own NAME")
-        if name in registered:
-            raise InvalidArgument(f"--policy {name}: the name is already a registered policy; choose another NAME")
-        names.append(name)
-    users = []
-    for name, arg in zip(names, cfg.policies):
-        try:
-            ue = resolve_user_entry(arg)
-        except Exception as exc:  # noqa: BLE001 - any problem of the argument is reported as such
-            msg = _one_line(exc)
-            raise InvalidArgument(msg if msg.startswith(f"--policy {name}") else f"--policy {name}: {msg}") from exc
-        if ue.spec.env_id not in evaluated:
-            raise InvalidArgument(f"--policy {name}: its env {ue.spec.env_id} is not among the evaluated envs "
-                                  f"(--envs {' '.join(cfg.envs or [])})")
-        users.append(ue)
-    return protos, users
-
-
-def check_out(out: str | os.PathLike, plots: bool = True) -> Path:
-    """Create ``out`` (and its cache/plots folders) and write and delete a probe file in each,
-    so that an ``--out`` that cannot be written is refused before any episode runs."""
-    out = Path(out)
-    if out.exists() and not out.is_dir():
-        raise InvalidArgument(f"--out {out}: exists and is not a folder")
-    for d in [out, cache_dir(out)] + ([out / "plots"] if plots else []):
-        try:
-            d.mkdir(parents=True, exist_ok=True)
-            fd, probe = tempfile.mkstemp(prefix=".smc-eval-probe-", suffix=".tmp", dir=d)
-            try:
-                os.write(fd, b"probe\n")
-            finally:
-                os.close(fd)
-                os.unlink(probe)
-        except OSError as exc:
-            why = exc.strerror or type(exc).__name__
-            raise InvalidArgument(f"--out {out}: cannot write to {d} ({why})") from exc
-    return out
-
-
-def _probe_env(proto: EnvProtocol, scenario: str) -> tuple[bool, str]:
-    """(stochastic?, error) for a scenario: builds the env once (cheap) to read noise_dim."""
-    import gymnasium as gym
-
-    from smc_gym.scenarios import get_scenario
-
-    sc = get_scenario(scenario, proto.plant)
-    env = gym.make(proto.env_id, scenario=scenario, disable_env_checker=True)
-    try:
-        noisy = int(getattr(env.unwrapped, "noise_dim", 0) or 0) > 0
-    finally:
-        env.close()
-    return bool(sc.random or noisy), ""
-
-
-def plan_env(proto: EnvProtocol, cfg: LeaderboardConfig, user_entries: list) -> EnvPlan:
-    suites = SUITES if cfg.suite == "all" else (cfg.suite,)
-    plan = EnvPlan(proto, "ok", [], {}, {}, {}, {}, {}, proto.quick_duration if cfg.quick else None, {})
-    try:
-        import agents
-        from smc_gym.scenarios import get_scenario, list_scenarios
-
-        known = set(list_scenarios(proto.plant))
-        for suite in suites:
-            have = [s for s in proto.scenarios(suite) if s in known]
-            plan.scenarios[suite] = have
-            plan.missing_scenarios[suite] = [s for s in proto.scenarios(suite) if s not in known]
-            for s in have:
-                plan.scenario_versions[s] = str(get_scenario(s, proto.plant).version)
-                plan.stochastic[s], _ = _probe_env(proto, s)
-                if cfg.episodes is not None:
-                    n = cfg.episodes
-                elif cfg.quick:
-                    n = 1
-                else:
-                    n = proto.default_episodes(suite)
-                plan.seeds[(suite, s)] = suite_seeds(proto.env_id, suite, n if plan.stochastic[s] else 1)
-        if not any(plan.scenarios.values()):
-            raise RuntimeError(f"none of the protocol's scenarios exist yet ({list(proto.paper + proto.heldout)})")
-        for name in agents.list_policies(proto.plant):
-            plan.entries.append(name)
-            plan.entry_sources[name] = {"kind": "registry"}
-        for ue in user_entries:  # names checked by validate_config (no clash, no repeat)
-            if ue.spec.env_id == proto.env_id:
-                plan.entries.append(ue.name)
-                plan.entry_sources[ue.name] = ue.source()
-    except Exception as exc:  # noqa: BLE001 - an env that is not importable is reported, not fatal
-        plan.status = f"unavailable: {type(exc).__name__}: {' '.join(str(exc).split())[:300]}"
-    return plan
-
-
-def probe_user_entry(ue, plan: EnvPlan) -> None:
-    """Build a user entry's env and policy once (as :func:`eval.episodes.run_episode` does) and
-    act once on a reset observation; :class:`InvalidArgument` naming the entry if it cannot."""
-    p = plan.proto
-    where = f"--policy {ue.name}: cannot be scored on {p.env_id}"
-    if plan.status != "ok":
-        raise InvalidArgument(f"{where}: the env is {plan.status}")
-    suite = next(s for s in plan.scenarios if plan.scenarios[s])
-    scen = plan.scenarios[suite][0]
-    seed = plan.seeds[(suite, scen)][0]
-    task = EpisodeTask(env_id=p.env_id, suite=suite, suite_version=p.suite_version(suite), scenario=scen,
-                       scenario_version=plan.scenario_versions[scen], entry=ue.name, seed=seed,
-                       duration=plan.duration, source=plan.entry_sources[ue.name])
-    env = None
-    try:
-        env = make_env(task)
-        policy = make_entry_policy(task, env)
-        obs, _ = env.reset(seed=seed)
-        if hasattr(policy, "reset"):
-            policy.reset()
-        a = np.asarray(policy.act(obs), dtype=np.float64)
-        shape = env.action_space.shape
-        if a.size != int(np.prod(shape)):
-            raise ValueError(f"its action has shape {a.shape}, the env's action space {shape}")
-        if not np.all(np.isfinite(a)):
-            raise ValueError(f"its first action is not finite: {a.tolist()}")
-    except Exception as exc:  # noqa: BLE001 - any failure refuses the entry, before the others run
-        raise InvalidArgument(f"{where}: {_one_line(f'{type(exc).__name__}: {exc}')[:400]}") from exc
-    finally:
-        if env is not None:
-            try:
-                env.close()
-            except Exception:  # noqa: BLE001
-                pass
-
-
-def plan_tasks(plans: list[EnvPlan], fingerprint: dict) -> list[EpisodeTask]:
-    tasks = []
-    for plan in plans:
-        if plan.status != "ok":
-            continue
-        p = plan.proto
-        for suite, scens in plan.scenarios.items():
-            for s in scens:
-                for entry in plan.entries:
-                    for j, seed in enumerate(plan.seeds[(suite, s)]):
-                        tasks.append(EpisodeTask(
-                            env_id=p.env_id, suite=suite, suite_version=p.suite_version(suite), scenario=s,
-                            scenario_version=plan.scenario_versions[s], entry=entry, seed=seed,
-                            duration=plan.duration, source=plan.entry_sources[entry], fingerprint=fingerprint,
-                            record=(suite == "paper" and s == p.plot_scenario and j == 0),
-                        ))
-    return sorted(tasks, key=lambda t: t.sort_key)
+from eval.episodes import EpisodeTask, metric_names, metric_units, run_episode  # noqa: F401
+from eval.planning import (  # noqa: F401 - re-exported
+    REPO_ROOT,
+    EnvPlan,
+    InvalidArgument,
+    LeaderboardConfig,
+    LeaderboardError,
+    NothingScored,
+    _git,
+    _one_line,
+    _probe_env,
+    _select_envs,
+    check_out,
+    code_fingerprint,
+    plan_env,
+    plan_tasks,
+    probe_user_entry,
+    validate_config,
+)
+from eval.protocol import PROTOCOLS, EnvProtocol
 
 
 # ------------------------------------------------------------------------------ running
@@ -367,134 +96,6 @@ def _cost(task: EpisodeTask) -> float:
     dur = task.duration or get_scenario(task.scenario, p.plant).duration
     rate = {"cartpole": 100.0, "usv": 100.0}.get(p.plant, 1000.0)
     return dur * rate
-
-
-def cache_dir(out: str | os.PathLike) -> Path:
-    return Path(out) / "cache"
-
-
-def cache_digest(key: str, content: dict) -> str:
-    """sha256 over a canonical JSON of a cache entry's content (as stored, without its
-    ``digest``) and the task key it is stored under. Detects corruption and casual edits; it
-    is not a signature (anyone can recompute it)."""
-    blob = json.dumps({"key": key, "content": content}, sort_keys=True, separators=(",", ":"), ensure_ascii=True,
-                      allow_nan=False)
-    return hashlib.sha256(blob.encode("utf-8")).hexdigest()
-
-
-# every metric is a magnitude, a time or a 0/1 flag: never negative, never NaN; only these
-# times are inf by definition (the response never settles / never reaches 90 %)
-_MAY_BE_INF = ("settling_time", "t90_", "t_set_")
-_NEVER_EMPTY = tuple(m for m in GENERIC_METRICS if m not in ("rms_ss", "overshoot"))
-
-
-def impossible_metrics(proto: EnvProtocol, metrics: dict) -> str:
-    """Why a metrics dict cannot come from :func:`eval.episodes.run_episode` ('' if it can)."""
-    allowed = set(metric_names(proto))
-    missing = sorted(set(GENERIC_METRICS) - set(metrics))
-    if missing:
-        return f"missing metrics {missing}"
-    unknown = sorted(set(metrics) - allowed, key=str)
-    if unknown:
-        return f"unknown metrics {unknown}"
-    for k in sorted(metrics):
-        v = metrics[k]
-        if v is None:
-            if k in _NEVER_EMPTY:
-                return f"{k} is empty"
-            continue
-        if isinstance(v, bool) or not isinstance(v, (int, float)):
-            return f"{k} is not a number ({v!r})"
-        if math.isnan(v):
-            return f"{k} is NaN"
-        if math.isinf(v) and not (v > 0 and k.startswith(_MAY_BE_INF)):
-            return f"{k} = {v} (must be finite)"
-        if v < 0:
-            return f"{k} = {v} is negative"
-        if k == "success" and v not in (0.0, 1.0):
-            return f"success = {v} (must be 0 or 1)"
-    return ""
-
-
-def check_cached(out: str | os.PathLike, task: EpisodeTask) -> tuple[dict | None, str]:
-    """(the cached result, '') if ``task``'s cache entry is usable; (None, why) if it is not
-    ('' when there is simply none, or it recorded an error: errors are recomputed silently,
-    they may have been transient)."""
-    key = task.key()
-    f = cache_dir(out) / f"{key}.json"
-    try:
-        raw = f.read_bytes()
-    except FileNotFoundError:
-        return None, ""
-    except OSError as exc:
-        return None, f"unreadable ({exc.strerror or type(exc).__name__})"
-    try:
-        d = json.loads(raw.decode("utf-8"))
-    except UnicodeDecodeError:
-        return None, "not UTF-8 text (binary or corrupted)"
-    except json.JSONDecodeError as exc:
-        return None, f"not valid JSON ({exc.msg} at line {exc.lineno})"
-    except (ValueError, RecursionError) as exc:
-        return None, f"not valid JSON ({type(exc).__name__})"
-    if not isinstance(d, dict):
-        return None, f"a JSON {type(d).__name__}, not an object"
-    if "digest" not in d:
-        return None, "no digest (written before cache entries carried one)"
-    digest = d.pop("digest")
-    try:
-        expected = cache_digest(key, d)
-    except (TypeError, ValueError) as exc:
-        return None, f"content cannot be hashed ({type(exc).__name__})"
-    if digest != expected:
-        return None, "digest mismatch (the file was corrupted or edited, or belongs to another task)"
-    if d.get("key") != key:
-        return None, "written for another task"
-    if d.get("status") == "error":
-        return None, ""
-    if d.get("status") != "ok":
-        return None, f"unknown status {d.get('status')!r}"
-    if not isinstance(d.get("task"), dict):
-        return None, "no task"
-    m = d.get("metrics")
-    if not isinstance(m, dict):
-        return None, "no metrics" if m is None else f"metrics are a {type(m).__name__}, not an object"
-    m = {k: _unjson(v) for k, v in m.items()}
-    why = impossible_metrics(PROTOCOLS[task.env_id], m)
-    if why:
-        return None, f"impossible metrics: {why}"
-    if task.record and not isinstance(d.get("trace"), dict):
-        return None, "no trace (needed for the plots)"
-    d["metrics"] = m
-    return d, ""
-
-
-def load_cached(out: str | os.PathLike, task: EpisodeTask) -> dict | None:
-    """The usable cached result of ``task`` or None (see :func:`check_cached`)."""
-    return check_cached(out, task)[0]
-
-
-def _jsonable(obj: Any) -> Any:
-    if isinstance(obj, float):
-        if math.isfinite(obj):
-            return obj
-        return "nan" if math.isnan(obj) else ("inf" if obj > 0 else "-inf")
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_jsonable(v) for v in obj]
-    return obj
-
-
-def _unjson(v: Any) -> Any:
-    if isinstance(v, str) and v in ("nan", "inf", "-inf"):
-        return float(v)
-    return v
-
-
-def store(out: str | os.PathLike, res: dict) -> None:
-    r = _jsonable({k: v for k, v in res.items() if k not in ("wall_s", "digest")})
-    r["digest"] = cache_digest(res["key"], r)
-    atomic.write_json(cache_dir(out) / f"{res['key']}.json", r)
 
 
 def _warn(msg: str) -> None:
@@ -579,12 +180,6 @@ def _stats(vals: list[float]) -> dict:
     with np.errstate(invalid="ignore"):
         std = float(np.std(a)) if np.all(np.isfinite(a)) else (0.0 if np.all(a == a[0]) else math.nan)
         return {"mean": float(np.mean(a)), "std": std, "min": float(np.min(a)), "max": float(np.max(a)), "n": int(a.size)}
-
-
-def metric_names(proto: EnvProtocol) -> list[str]:
-    names = [proto.primary] + [m for m in GENERIC_METRICS if m != proto.primary]
-    names += [n for n, _, _ in PAPER_METRICS.get(proto.plant, ())]
-    return names
 
 
 def aggregate(plans: list[EnvPlan], tasks: list[EpisodeTask], results: dict[str, dict]) -> dict:
@@ -693,7 +288,7 @@ def run_leaderboard(cfg: LeaderboardConfig, progress: bool = True) -> Leaderboar
     import datetime
 
     import smc_gym  # noqa: F401 - registers ids
-    from eval import report
+    from eval import report, site
 
     t0 = time.perf_counter()
     protos, users = validate_config(cfg)  # every argument, before anything is written or run
@@ -762,5 +357,6 @@ def run_leaderboard(cfg: LeaderboardConfig, progress: bool = True) -> Leaderboar
         "n_cached": n_cached,
     }
     report.write_all(out, header, envs, plots=cfg.plots, wall_start=t0)
+    site.write_site(out)  # index.html, from the files just written and the episodes' trajectories
     header["wall_time_s"] = round(time.perf_counter() - t0, 1)
     return LeaderboardResult(header, envs, out, len(tasks), n_cached, wall, warnings)

@@ -1,9 +1,27 @@
 """Per-episode trajectories for the web page: ``<out>/trajectories/<task key>.npz``.
 
-One file per recorded episode, named by its :meth:`eval.episodes.EpisodeTask.key`, written with
-``np.savez_compressed`` and read with ``np.load(allow_pickle=False)`` (plain arrays only: no
-pickled objects, so a results folder from elsewhere can be opened safely). Every series is
-decimated to at most ``points`` samples (default :data:`POINTS`) on ONE time grid.
+One file per episode that completed, named by its :meth:`eval.episodes.EpisodeTask.key`:
+``smc-eval leaderboard`` records it from the very episode the table scores
+(:func:`eval.episodes.episode_trajectory` in the worker, which returns it in its result as
+:func:`as_dict`), and the driver writes it (:func:`eval.cache.store`: ``np.savez_compressed``,
+written atomically, its sha256 recorded in the episode's cache entry under the entry's digest,
+so ``--resume`` recomputes an episode whose file is missing or changed). Read with
+``np.load(allow_pickle=False)`` (plain arrays only: no pickled objects, so a results folder from
+elsewhere can be opened safely). Every series is decimated to at most ``points`` samples
+(default :data:`POINTS`) on ONE time grid.
+
+What the leaderboard records per env (``disturbance`` is the env's ``info["disturbance"]``):
+
+* cart-pole: error ``theta [rad]``; control ``u [N]``; disturbance ``D``, ``Delta_f``,
+  ``Delta_g u``, ``d`` [rad/s^2] (the lumped term and its parts);
+* QTR: error ``phi, theta, psi [deg]``; control ``L, M, N [N m]``; disturbance
+  ``sigma_roll/pitch/yaw [rad/s^2]`` (the composite disturbance) and ``tau_d_* [N m]``;
+* hover: error ``phi, theta, psi [deg]``; control ``V1..V4 [V]``; disturbance
+  ``Gamma_ext_roll/pitch/yaw [N m]`` and ``tau_mass_x/y/z [N m]`` (the added mass);
+* USV: error ``z<i>_x, z<i>_y [m], z<i>_psi [rad]`` per follower; control ``tau_u<i>, tau_v<i>
+  [N], tau_r<i> [N m]``; disturbance ``tau_w_*<i>`` and ``Deltad_*<i>`` per follower; ``xy``
+  (leader, follower 1, follower 2) positions (x, y) [m] and ``xy_ref`` (the leader, then each
+  follower's slot eta_L + E_iL).
 
 Keys (``N`` samples, ``ne`` error channels, ``nu`` control channels, ``nd`` disturbance channels):
 
@@ -18,7 +36,8 @@ Keys (``N`` samples, ``ne`` error channels, ``nu`` control channels, ``nd`` dist
 ``control_labels``  (nu,)        str
 ``disturbance_labels`` (nd,)     str
 ``terminated``      ()           bool: the episode ended before its horizon (a fall / divergence)
-``meta``            ()           str: JSON of {"env_id", "scenario", "entry", "seed", ...}
+``meta``            ()           str: JSON of {"env_id", "suite", "suite_version", "scenario",
+                                 "scenario_version", "entry", "seed", "key", "commit"}
 ``xy``              (N, nv, 2)   optional (the USV): planar positions [m] of the vessels
 ``xy_labels``       (nv,)        optional: vessel names, the leader first (``"leader"``)
 ``xy_ref``          (N, nv, 2)   optional: desired positions of the vessels (the formation)
@@ -32,14 +51,17 @@ few hundred of them in one page. A chattering control is aliased by it; its chat
 
 from __future__ import annotations
 
+import hashlib
+import io
 import json
 import os
-import tempfile
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from smc_gym import atomic
 
 POINTS = 400  # samples kept per episode
 DIRNAME = "trajectories"
@@ -127,10 +149,8 @@ def _labels(labels: list[str], n: int, default: str) -> np.ndarray:
     return np.asarray(labels[:n], dtype=str) if n else np.zeros(0, dtype="<U1")
 
 
-def save(path: str | os.PathLike, tr: Trajectory) -> Path:
-    """Write ``tr`` to ``path`` atomically (a temporary file in the same folder, then a rename)."""
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
+def to_bytes(tr: Trajectory) -> bytes:
+    """The ``.npz`` file of ``tr`` (``np.savez_compressed``; plain arrays, no pickles)."""
     arrays: dict[str, np.ndarray] = {
         "t": np.asarray(tr.t, dtype=np.float64),
         "error": np.asarray(tr.error, dtype=np.float64),
@@ -147,17 +167,17 @@ def save(path: str | os.PathLike, tr: Trajectory) -> Path:
         arrays["xy_labels"] = _labels(tr.xy_labels, arrays["xy"].shape[1], "vessel ")
         if tr.xy_ref is not None:
             arrays["xy_ref"] = np.asarray(tr.xy_ref, dtype=np.float64)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".npz.tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            np.savez_compressed(fh, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
+    buf = io.BytesIO()
+    np.savez_compressed(buf, **arrays)
+    return buf.getvalue()
+
+
+def save(path: str | os.PathLike, tr: Trajectory) -> Path:
+    """Write ``tr`` to ``path`` atomically (:func:`smc_gym.atomic.write_bytes`: a temporary file
+    in the same folder, fsync, then a rename)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic.write_bytes(path, to_bytes(tr))
     return path
 
 
@@ -186,6 +206,32 @@ def load(path: str | os.PathLike) -> Trajectory:
             xy=np.asarray(z["xy"], dtype=np.float64) if "xy" in z.files else None, xy_labels=strs("xy_labels"),
             xy_ref=np.asarray(z["xy_ref"], dtype=np.float64) if "xy_ref" in z.files else None,
         )
+
+
+def as_dict(tr: Trajectory) -> dict[str, Any]:
+    """``tr`` as a plain dict (small numpy arrays, lists, a bool, a dict): what a worker returns
+    in its result, pickled to the driver (also by Ray) that writes the file."""
+    return {f.name: getattr(tr, f.name) for f in fields(Trajectory)}
+
+
+def from_dict(d: dict[str, Any]) -> Trajectory:
+    """The inverse of :func:`as_dict` (lists accepted for the arrays)."""
+    kw = {f.name: d[f.name] for f in fields(Trajectory) if f.name in d}
+    for k in ("t", "error", "control", "disturbance"):
+        kw[k] = np.asarray(kw[k], dtype=np.float64)
+    for k in ("xy", "xy_ref"):
+        if kw.get(k) is not None:
+            kw[k] = np.asarray(kw[k], dtype=np.float64)
+    return Trajectory(**kw)
+
+
+def file_sha256(path: str | os.PathLike) -> str:
+    """sha256 (hex) of a file's bytes (the cache entry of an episode records its npz's)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
 
 
 def save_for_task(out_dir: str | os.PathLike, key: str, tr: Trajectory) -> Path:

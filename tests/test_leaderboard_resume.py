@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import json
 import math
 import os
@@ -44,6 +45,19 @@ def _wait_for(proc: subprocess.Popen, out: Path, n: int, timeout: float = 120.0)
         time.sleep(0.05)
 
 
+def _signal_midway(out: Path, n: int, sig: int, *extra: str, timeout: float) -> int:
+    """Start the CLI (``extra`` flags), send ``sig`` to its process group once ``n`` episodes
+    are cached, and return its exit code (it is killed in any case, if still alive)."""
+    p = _start(out, *extra)
+    try:
+        _wait_for(p, out, n)
+        os.killpg(p.pid, sig)
+        return p.wait(timeout=timeout)
+    finally:
+        if p.poll() is None:
+            os.killpg(p.pid, signal.SIGKILL)
+
+
 CACHED_MD = "| episodes from the cache (--resume) |"
 
 
@@ -78,27 +92,13 @@ def test_killed_run_then_resume_equals_uninterrupted_run(tmp_path, monkeypatch):
         (out / n).write_text(text)
 
     # 1) SIGTERM midway: the CLI stops cleanly (exit 130), old results untouched
-    p = _start(out)
-    try:
-        _wait_for(p, out, 8)
-        os.killpg(p.pid, signal.SIGTERM)
-        assert p.wait(timeout=60) == 130
-    finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
+    assert _signal_midway(out, 8, signal.SIGTERM, timeout=60) == 130
     for n, text in old.items():
         assert (out / n).read_text() == text
 
     # 2) resume, then SIGKILL midway (no chance to clean up): still untouched, cache valid
     n1 = _n_cached(out)
-    p = _start(out, "--resume")
-    try:
-        _wait_for(p, out, n1 + 15)
-        os.killpg(p.pid, signal.SIGKILL)
-        p.wait(timeout=30)
-    finally:
-        if p.poll() is None:
-            os.killpg(p.pid, signal.SIGKILL)
+    _signal_midway(out, n1 + 15, signal.SIGKILL, "--resume", timeout=30)
     for n, text in old.items():
         assert (out / n).read_text() == text
     n2 = _n_cached(out)
@@ -220,7 +220,18 @@ CORRUPTIONS = {
     "no_digest": lambda f: _edit(f, lambda d: d.pop("digest", None)),  # written before digests existed
     "other_key": lambda f: f.write_text((f.parent / sorted(p.name for p in f.parent.glob("*.json")
                                                             if p.name != f.name)[0]).read_text()),
+    # the episode's trajectory file (its sha256 is in the entry, under the digest)
+    "npz_missing": lambda f: _npz(f).unlink(),
+    "npz_tampered": lambda f: _npz(f).write_bytes(_npz(f).read_bytes()[:-40] + b"\0" * 40),
+    "npz_of_another_episode": lambda f: _npz(f).write_bytes(sorted(p for p in _npz(f).parent.glob("*.npz")
+                                                                  if p != _npz(f))[0].read_bytes()),
+    "npz_reference_dropped": lambda f: _edit(f, lambda d: d.pop("trajectory"), redigest=True),  # a pre-npz cache
+    "npz_reference_edited": lambda f: _edit(f, lambda d: d["trajectory"].update(sha256="0" * 64)),
 }
+
+
+def _npz(f: Path) -> Path:
+    return f.parent.parent / "trajectories" / f"{f.stem}.npz"
 
 
 @pytest.mark.parametrize("kind", sorted(CORRUPTIONS))
@@ -238,6 +249,9 @@ def test_damaged_cache_entry_is_recomputed_with_a_warning(tmp_path, monkeypatch,
     assert f.name in err and "recomput" in err, err  # a warning naming the file
     assert (out / "leaderboard.csv").read_bytes() == csv  # the same numbers as the fresh run
     assert _md_cached(out / "leaderboard.md") == full.n_tasks - 1
+    ref = json.loads(f.read_text())["trajectory"]  # the trajectory was rewritten with the entry
+    assert ref["file"] == f"trajectories/{f.stem}.npz"
+    assert hashlib.sha256(_npz(f).read_bytes()).hexdigest() == ref["sha256"]
     # the recomputed entry replaced the damaged file: the next resume uses everything, silently
     res2 = run_leaderboard(_quick_cfg(out, resume=True), progress=False)
     assert res2.n_cached == full.n_tasks and "warning" not in capsys.readouterr().err

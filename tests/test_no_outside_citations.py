@@ -20,9 +20,7 @@ SCANNED = ("smc_gym", "agents", "train", "eval")
 
 # Files other people were editing when the citations were rewritten; they still cite the old
 # specs and are skipped until the rewrite is re-run on them, then this list is emptied.
-PENDING_FILES: list[str] = [
-    "eval/episodes.py",
-]
+PENDING_FILES: list[str] = []
 
 # (what, pattern); each matched against the whole file text
 OUTSIDE = [

@@ -68,7 +68,8 @@ def test_previous_torque_and_clip():
 
 
 def test_measurement_stream_and_filter():
-    """y_k = a y_(k-1) + (1 - a)(angle_k + n_k), one rng.normal(size=3) per step (spec 4.3)."""
+    """y_k = a y_(k-1) + (1 - a)(angle_k + n_k), one rng.normal(size=3) per step
+    (docs/qtr.md#measurement-noise-and-filter)."""
     env = make(scenario="qtr_step")
     obs, info = env.reset(seed=7)
     rng = np.random.default_rng(7)
@@ -102,7 +103,8 @@ def test_noise_levels():
 
 
 def test_filtered_noise_std():
-    """Filtered noise std ~ 0.05 sqrt((1-a)/(1+a)) ~ 0.0079 deg (spec 4.3: ~0.008 deg)."""
+    """Filtered noise std ~ 0.05 sqrt((1-a)/(1+a)) ~ 0.0079 deg
+    (docs/qtr.md#measurement-noise-and-filter: ~0.008 deg)."""
     env = make(scenario="qtr_step", disturbance_scale=0.0, inertia_scale=1.0)
     obs, info = env.reset(seed=0)
     r = []
@@ -339,7 +341,8 @@ def test_inlined_channels_match_formulas():
 
 
 def test_nonsingular_at_zero_rate():
-    """The equivalent term is finite and continuous at lambdadot = 0 (spec 6.2)."""
+    """The equivalent term is finite and continuous at lambdadot = 0
+    (docs/qtr.md#lfntsm-scheme-1)."""
     g = LFNTSMESOGains()
     vals = [lfntsm_terms(-0.05, d, g)[2] for d in (-1e-12, 0.0, 1e-12)]
     assert vals[1] == 0.0 and vals[0] == -vals[2] and 0.0 < vals[2] < 1e-5  # ~ |lamd|^0.3

@@ -1,10 +1,10 @@
 """The leaderboard web page (eval.site) and the trajectory files (eval.trajectories), without a
 browser (tests/test_site_browser.py drives the page in Chromium).
 
-``quick_leaderboard`` is a session-scoped fixture: the folder of one ``smc-eval leaderboard
---quick`` run, made once per test session (also when another module imports the fixture);
-``SMC_TEST_QUICK_LEADERBOARD=DIR`` reuses an existing results folder instead (copied, so
-the page is never written into it).
+``quick_leaderboard`` is the session-scoped fixture of tests/conftest.py: the folder of the
+session's one ``smc-eval leaderboard --quick`` run (shared with tests/test_leaderboard.py and
+tests/test_site_browser.py); ``SMC_TEST_QUICK_LEADERBOARD=DIR`` reuses an existing results
+folder instead (copied, so nothing is written into it).
 """
 
 from __future__ import annotations
@@ -12,7 +12,6 @@ from __future__ import annotations
 import copy
 import csv
 import json
-import os
 import shutil
 import subprocess
 import sys
@@ -25,33 +24,6 @@ import pytest
 from eval import site, trajectories
 
 ROOT = Path(__file__).resolve().parents[1]
-_QUICK: dict[str, Path] = {}
-
-
-def make_quick_leaderboard(tmp_path_factory) -> Path:
-    """One ``--quick`` leaderboard per session (cached in this module, so importing the
-    fixture into another test module does not run it twice)."""
-    if "dir" in _QUICK:
-        return _QUICK["dir"]
-    out = tmp_path_factory.getbasetemp() / "quick_leaderboard"
-    given = os.environ.get("SMC_TEST_QUICK_LEADERBOARD")
-    if given:
-        shutil.copytree(given, out, dirs_exist_ok=True)
-    else:
-        env = dict(os.environ, SMC_EVAL_COMMIT="pinned-for-test", MPLBACKEND="Agg")
-        cmd = [sys.executable, "-m", "eval", "leaderboard", "--quick", "--workers", "2", "--out", str(out)]
-        proc = subprocess.run(cmd, cwd=ROOT, capture_output=True, text=True, timeout=600, env=env)
-        assert proc.returncode == 0, proc.stderr[-3000:]
-    assert (out / "leaderboard.json").is_file()
-    _QUICK["dir"] = out
-    return out
-
-
-@pytest.fixture(scope="session")
-def quick_leaderboard(tmp_path_factory) -> Path:
-    """The results folder of one ``smc-eval leaderboard --quick`` run (shared, read-only by
-    convention: write derived files next to a copy)."""
-    return make_quick_leaderboard(tmp_path_factory)
 
 
 def csv_entries(out: Path) -> dict[tuple[str, str], list[str]]:
@@ -325,3 +297,63 @@ def test_quick_page_has_every_env_suite_and_entry(quick_leaderboard, tmp_path):
                     for ep in v["episodes"]:
                         ep["metrics"] = {k: (x * 1.5 if isinstance(x, float) and x else x) for k, x in ep["metrics"].items()}
     assert not any(site.collect_traces(out, lb2).values())
+
+
+def test_smc_eval_site_rebuilds_the_same_page(quick_leaderboard, tmp_path, capsys):
+    """``smc-eval leaderboard`` wrote index.html; ``smc-eval site --out DIR`` rebuilds it, byte
+    for byte, from the results folder alone (no episode runs: the cache is not touched)."""
+    from eval import cli
+
+    out = tmp_path / "lb"
+    shutil.copytree(quick_leaderboard, out)
+    first = (out / "index.html").read_bytes()
+    cache = {f.name: f.stat().st_mtime_ns for f in (out / "cache").iterdir()}
+    (out / "index.html").unlink()
+    assert cli.main(["site", "--out", str(out)]) == 0
+    assert capsys.readouterr().out.strip() == str(out / "index.html")
+    assert (out / "index.html").read_bytes() == first
+    assert {f.name: f.stat().st_mtime_ns for f in (out / "cache").iterdir()} == cache
+    # every trajectory file of the run is referenced (with its sha256) by its cache entry
+    entries = [json.loads(f.read_text()) for f in (out / "cache").glob("*.json")]
+    refs = {d["trajectory"]["file"] for d in entries if d["status"] == "ok"}
+    assert refs == {f"trajectories/{p.name}" for p in (out / "trajectories").glob("*.npz")}
+
+
+def test_smc_eval_site_without_a_leaderboard_exits_2(tmp_path, capsys):
+    from eval import cli
+
+    assert cli.main(["site", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "no leaderboard" in err and "leaderboard.json" in err
+    (tmp_path / "leaderboard.json").write_text("{not json")
+    assert cli.main(["site", "--out", str(tmp_path)]) == 2
+    assert "cannot be read" in capsys.readouterr().err
+    assert not (tmp_path / "index.html").exists()
+
+
+def test_quick_trajectories_have_the_documented_keys(quick_leaderboard):
+    """One npz per episode of the quick run, with t, error, control, disturbance, labels,
+    terminated, meta; the USV's also the paths (leader first) and the followers' slots."""
+    lb = json.loads((quick_leaderboard / "leaderboard.json").read_text())
+    n = sum(len(v["episodes"]) for e in lb["envs"].values() for s in e.get("suites", {}).values()
+            for sc in s["scenarios"].values() for v in sc["entries"].values())
+    files = sorted((quick_leaderboard / "trajectories").glob("*.npz"))
+    assert len(files) == n
+    seen = set()
+    for f in files:
+        with np.load(f, allow_pickle=False) as z:
+            keys = set(z.files)
+            meta = json.loads(str(z["meta"]))
+            assert meta["key"] == f.stem and meta["env_id"] in lb["envs"]
+            assert {"t", "error", "control", "disturbance", "error_labels", "control_labels", "disturbance_labels",
+                    "terminated", "meta"} <= keys
+            N = z["t"].size
+            assert 2 <= N <= trajectories.POINTS and z["error"].shape[0] == z["control"].shape[0] == N
+            assert z["disturbance"].shape[0] == N and z["disturbance"].shape[1] == z["disturbance_labels"].size > 0
+            if meta["env_id"] == "smc_gym/USVFormation-v0":
+                assert z["xy"].shape == (N, 3, 2) and z["xy_ref"].shape == (N, 3, 2)
+                assert z["xy_labels"].tolist() == ["leader", "follower 1", "follower 2"]
+            else:
+                assert "xy" not in keys
+        seen.add(meta["env_id"])
+    assert seen == {e for e, v in lb["envs"].items() if v["status"] == "ok"}

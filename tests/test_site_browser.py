@@ -16,7 +16,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from test_site import csv_entries, quick_leaderboard, synthetic_leaderboard  # noqa: F401 - the shared session fixture
+from test_site import csv_entries, synthetic_leaderboard
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "scripts"))
@@ -33,7 +33,7 @@ if CHROMIUM is None:
 
 
 @pytest.fixture(scope="module")
-def site_dir(quick_leaderboard, tmp_path_factory) -> Path:  # noqa: F811
+def site_dir(quick_leaderboard, tmp_path_factory) -> Path:
     from eval.site import write_site
 
     out = tmp_path_factory.mktemp("site") / "lb"
@@ -190,6 +190,33 @@ def test_every_plot_renders_with_content(loaded, site_dir):
         assert d["w"] > 100 and d["h"] > 50, (i, d)
         assert d["series"] >= 1 and d["bbox"] > 0, (i, d)
         assert d["labels"] == 2, (i, d)  # x and y axis labels (with units)
+
+
+PANELS = """(ps) => ps.map(f => {
+    const svg = f.querySelector('svg.plot'); const r = svg.getBoundingClientRect();
+    const s = Array.from(svg.querySelectorAll('.series')).filter(e => (e.getAttribute('points') || '').length > 10);
+    return {env: f.closest('section.suite').dataset.env, w: r.width, h: r.height, series: s.length,
+            bbox: s.length ? Math.max(...s.map(e => e.getBBox().width + e.getBBox().height)) : 0,
+            title: svg.textContent.slice(0, 80)};
+})"""
+
+
+def test_disturbance_and_usv_path_plots_render(loaded, site_dir):
+    """The episodes' trajectory files (<out>/trajectories/<key>.npz of the --quick run) give
+    disturbance panels on every env and the USV's paths in the plane (leader and followers)."""
+    page = loaded.page
+    dist = page.locator('figure.panel[data-group="disturbance"]').evaluate_all(PANELS)
+    assert dist, "no disturbance panel"
+    for d in dist:
+        assert d["w"] > 100 and d["h"] > 50 and d["series"] >= 1 and d["bbox"] > 0, d
+    lb = json.loads((site_dir / "leaderboard.json").read_text())
+    ok = {e for e, v in lb["envs"].items() if v["status"] == "ok"}
+    assert {d["env"] for d in dist} == ok  # every env records its disturbance
+    paths = page.locator('figure.panel[data-group="paths"]').evaluate_all(PANELS)
+    assert paths and all(p["env"] == "smc_gym/USVFormation-v0" for p in paths), paths
+    for p in paths:  # the leader and two followers of at least one entry
+        assert p["w"] > 100 and p["h"] > 50 and p["series"] >= 3 and p["bbox"] > 0, p
+    assert page.locator("text=Not recorded in this results folder").count() == 0
 
 
 def _pixels(png: Path) -> np.ndarray:
