@@ -1,21 +1,6 @@
-"""``smc-train``: SB3 training of residual-SMC, pure-RL and multi-agent residual policies.
-
-Examples::
-
-    smc-train --env smc_gym/CartPoleResidual-v0 --algo ppo --timesteps 300000 --seed 0
-    smc-train --env smc_gym/CartPole-v0 --algo sac --timesteps 50000 --set learning_rate=1e-3
-    smc-train --env usv_formation_v0 --algo ppo --timesteps 200000
-    smc-train --resume runs/CartPoleResidual-v0-ppo-s0-20261213-101500
-    smc-train sweep sweep.yml --backend ray      # a grid of runs, one run folder per trial
-
-A residual id trains a correction to its base SMC (``--base`` picks another registered
-controller); a plain id trains pure RL; ``usv_formation_v0`` trains one parameter-shared
-residual policy over all USV followers. Training episodes use seeds from range(0, 900);
-evaluation uses the fixed seeds 900.. (see :mod:`train.runner`). Exit status: 0 when done,
-128 + signal number after SIGINT/SIGTERM (a checkpoint was saved: resume with ``--resume``),
-2 for a bad flag or hyperparameter (one line ``smc-train: error: ...``, nothing trained, no run
-folder made; see :mod:`train.validate`).
-"""
+"""``smc-train`` entry point: parse the flags (:mod:`train.args`, whose docstring is the
+``--help`` text: examples, seeds, exit status), validate them, then train or resume
+(:mod:`train.runner`); ``smc-train sweep SWEEP.yml`` hands over to :mod:`train.sweep`."""
 
 from __future__ import annotations
 
