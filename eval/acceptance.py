@@ -191,7 +191,7 @@ def record_shipped_eval(plant: str, kind: str, base: str | None = None, folder: 
         "rows": rows,
         "versions": versions(),
     }
-    _write_json(folder / "eval.json", rec)
+    atomic.write_run_json(folder / "eval.json", rec)  # in the layout of smc-train's run files
     return rec
 
 
@@ -214,18 +214,3 @@ def heldout_stats(plant: str, names: list[str], seeds: list[int], scenario_suffi
             row["ci_per_seed"] = [m["ci"] for m in ms]
             out.append(row)
     return out
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, Path):
-        return str(v)
-    raise TypeError(f"not JSON serialisable: {type(v).__name__}")
-
-
-def _write_json(path: Path, data: Any) -> None:
-    """Atomically, in the layout of smc-train's run files (2-space indent, sorted keys)."""
-    atomic.write_text(path, json.dumps(data, indent=2, sort_keys=True, default=_jsonable) + "\n")

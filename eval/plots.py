@@ -8,6 +8,7 @@ suite scores and of the main metrics on the plot scenario (log scale where they 
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 import numpy as np
@@ -24,11 +25,24 @@ def _plt():
     return plt
 
 
-def responses_figure(env: dict):
-    plt = _plt()
-    traces = env.get("traces") or {}
-    if not traces:
-        return None
+def _figure_of(key: str):
+    """A figure maker ``make(env, data, plt)`` as ``maker(env)``: None when ``env[key]`` is
+    missing or empty (nothing to draw), else the figure of ``data = env[key]``."""
+
+    def wrap(make):
+        @functools.wraps(make)
+        def maker(env: dict):
+            plt = _plt()
+            data = env.get(key) or {}
+            return make(env, data, plt) if data else None
+
+        return maker
+
+    return wrap
+
+
+@_figure_of("traces")
+def responses_figure(env: dict, traces: dict, plt):
     first = next(iter(traces.values()))
     names = first["names"]
     n_y = len(names)
@@ -66,11 +80,8 @@ def responses_figure(env: dict):
     return fig
 
 
-def metrics_figure(env: dict):
-    plt = _plt()
-    suites = env.get("suites") or {}
-    if not suites:
-        return None
+@_figure_of("suites")
+def metrics_figure(env: dict, suites: dict, plt):
     entries = env["entries"]
     panels = [(f"score {s} ({env['primary_unit']})", {r["entry"]: r["score"] for r in d["ranking"]}) for s, d in suites.items()]
     paper = suites.get("paper")

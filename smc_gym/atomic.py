@@ -16,6 +16,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import IO, Any
 
+import numpy as np
+
 
 def _fsync_dir(directory: Path) -> None:
     try:
@@ -74,6 +76,23 @@ def write_bytes(path: str | os.PathLike, data: bytes) -> None:
 def write_json(path: str | os.PathLike, obj: Any) -> None:
     """Canonical JSON (sorted keys, 1-space indent, strict: no NaN/inf) written atomically."""
     write_text(path, json.dumps(obj, sort_keys=True, indent=1, allow_nan=False) + "\n")
+
+
+def jsonable(v: Any) -> Any:
+    """``json.dumps`` default for run files: NumPy arrays and scalars to Python, paths to str."""
+    if isinstance(v, np.ndarray):
+        return v.tolist()
+    if isinstance(v, np.generic):
+        return v.item()
+    if isinstance(v, Path):
+        return str(v)
+    raise TypeError(f"not JSON serialisable: {type(v).__name__}")
+
+
+def write_run_json(path: str | os.PathLike, obj: Any) -> None:
+    """JSON in the layout of smc-train's run files (2-space indent, sorted keys; NumPy values
+    and paths converted by :func:`jsonable`) written atomically."""
+    write_text(path, json.dumps(obj, indent=2, sort_keys=True, default=jsonable) + "\n")
 
 
 def write_with(path: str | os.PathLike, writer: Callable[[str], None]) -> None:

@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import statistics
 import time
 
@@ -131,3 +132,31 @@ def test_history_cache_starts_over_after_reset():
     assert series.n == len(hist) == 401
     expect = np.array([[h[0], h[1][0], h[1][2], h[1][4], *h[2]] for h in hist])
     np.testing.assert_array_equal(series.a[: series.n], expect)
+
+
+# sha256 of the last of 10 frames (every ENVS[...][1] steps, seed 3) per env, recorded with the
+# single-module smc_gym/render.py before it became the smc_gym.render package: the split changed
+# no pixel. Pinned to the Pillow and matplotlib (its DejaVu fonts) they were drawn with.
+FRAME_DIGESTS = {
+    "smc_gym/CartPole-v0": "4c11c37ae2754ac6723e9c28342145a949294ab70ebfd6ad25284a94361e78cb",
+    "smc_gym/QTRAttitude-v0": "0689683ffe198670c473f4e1874ad0f76e86d796cad75d999434c4544e0edd0f",
+    "smc_gym/QuanserHover3DOF-v0": "0f1285bae4d0bb075e9af2c6d0bc0cb81c4e69dcc7f99b5147bf9deabd298d67",
+    "smc_gym/USVFormation-v0": "e919bec52f02fcf0b4bef75c59b9745021ce30983339177939a7ab28dae76690",
+}
+DIGEST_VERSIONS = ("13.0.0", "3.11.2")  # PIL.__version__, matplotlib.__version__
+
+
+@pytest.mark.parametrize("env_id", sorted(ENVS))
+def test_frame_pixels_unchanged(env_id):
+    import matplotlib
+    import PIL
+
+    if (PIL.__version__, matplotlib.__version__) != DIGEST_VERSIONS:
+        pytest.skip(f"frame digests recorded with Pillow/matplotlib {DIGEST_VERSIONS}")
+    from smc_gym.render import canvas
+
+    for cache in (canvas._FONTS, canvas._TEXT, canvas._SEEN, canvas._LENGTHS, canvas._GLYPHS):
+        cache.clear()  # text is drawn the way a fresh process draws it (glyphs, then cached masks)
+    _, every = ENVS[env_id]
+    _, frames, _ = _run(env_id, 10 * every, every)
+    assert hashlib.sha256(frames[-1].tobytes()).hexdigest() == FRAME_DIGESTS[env_id]

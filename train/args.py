@@ -20,10 +20,10 @@ folder made; see :mod:`train.validate`).
 from __future__ import annotations
 
 import argparse
-import ast
 import dataclasses
-import inspect
 from dataclasses import dataclass, field
+
+from smc_gym._cli import field_docs as _field_docs
 
 USAGE = __doc__
 
@@ -63,17 +63,6 @@ class TrainArgs:
     """torch threads (keep 1 on a shared 2-core machine)."""
     progress: bool = True
     """Show a progress bar (tqdm + rich)."""
-
-
-def _field_docs(cls: type) -> dict[str, str]:
-    """Attribute docstrings (the string literal under each field) of a dataclass."""
-    tree = ast.parse(inspect.getsource(cls))
-    body = tree.body[0].body
-    docs = {}
-    for a, b in zip(body, body[1:]):
-        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(getattr(b, "value", None), ast.Constant):
-            docs[a.target.id] = " ".join(str(b.value.value).split())
-    return docs
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -8,7 +8,7 @@ import dataclasses
 import sys
 
 # the flags live in train.args (imported by train.sweep too, which this module dispatches to)
-from train.args import TrainArgs, build_parser, parse_args  # noqa: F401 - public names of smc-train's CLI
+from train.args import TrainArgs, _field_docs, build_parser, parse_args  # noqa: F401 - public names of smc-train's CLI
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -98,15 +98,7 @@ from train.metadata import (
 )
 from train.model import ACTIVATIONS, _warm_start, build_model, policy_kwargs, wrap_normalize  # noqa: F401
 from train.run_config import RunConfig
-from train.shaping import (  # noqa: F401 - re-exported
-    AbsErrorPenalty,
-    ActionPenalty,
-    ChatterPenalty,
-    ObsSelect,
-    ScenarioMixture,
-    SeedRange,
-    TerminationPenalty,
-)
+from train.shaping import *  # noqa: F403 - re-exported: the shaping wrappers (train.shaping.__all__)
 from train.targets import MULTIAGENT_IDS, TARGETS, plant_of, resolve_env, target_of  # noqa: F401
 from train.validate import check_run
 

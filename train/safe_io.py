@@ -16,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from smc_gym import atomic
+from smc_gym.atomic import jsonable as _jsonable  # noqa: F401 - re-exported by train.checkpoint
 from smc_gym.errors import ConfigError
 
 MAX_MEMBER_BYTES = 256 * 1024 * 1024
@@ -45,22 +46,13 @@ def atomic_write_text(path: str | Path, text: str) -> Path:
 
 
 def atomic_write_json(path: str | Path, data: Any) -> Path:
-    return atomic_write_text(path, json.dumps(data, indent=2, sort_keys=True, default=_jsonable) + "\n")
+    atomic.write_run_json(path, data)
+    return Path(path)
 
 
 def atomic_write_npz(path: str | Path, arrays: dict[str, np.ndarray]) -> Path:
     """``np.savez`` of plain numeric arrays, atomically (read back with :func:`read_npz`)."""
     return atomic_write(path, lambda f: np.savez(f, **{k: np.asarray(v) for k, v in arrays.items()}))
-
-
-def _jsonable(v: Any) -> Any:
-    if isinstance(v, np.ndarray):
-        return v.tolist()
-    if isinstance(v, np.generic):
-        return v.item()
-    if isinstance(v, Path):
-        return str(v)
-    raise TypeError(f"not JSON serialisable: {type(v).__name__}")
 
 
 # --------------------------------------------------------------------------- safe reading

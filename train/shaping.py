@@ -9,6 +9,10 @@ import numpy as np
 
 from smc_gym.errors import ConfigError
 
+# the wrappers (re-exported by train.runner with ``import *``)
+__all__ = ["AbsErrorPenalty", "ActionPenalty", "ChatterPenalty", "ObsSelect", "ScenarioMixture", "SeedRange",
+           "TerminationPenalty"]
+
 
 class SeedRange(gym.Wrapper):
     """Reset every episode with a seed drawn from ``range(low, high)`` (the training seeds).

@@ -50,7 +50,7 @@ from smc_gym.config import (
 from smc_gym.dynamics.integrators import rk4
 from smc_gym.envs.step import EpisodeStep, divergence
 from smc_gym.errors import ConfigError, InvalidActionError
-from smc_gym.render import RealTimeMetadata
+from smc_gym.render import RealTimeMetadata, RenderedEnv
 from smc_gym.scenarios import Scenario, resolve_scenario
 
 NOISE_BLOCK = 1024  # steps of measurement noise drawn at once (same stream as per-step draws)
@@ -91,7 +91,7 @@ def action_list(action: Any, low: np.ndarray, high: np.ndarray, lo_list: list, h
     return validate_action(action, low, high, env_id).tolist()
 
 
-class SMCEnv(EpisodeStep, gym.Env):
+class SMCEnv(RenderedEnv, EpisodeStep, gym.Env):
     """Base class; see the module docstring. Subclasses set the class variables and hooks."""
 
     # render_fps = 1 / dt (one frame per step plays in real time; smc_gym.render.RealTimeMetadata)
@@ -362,28 +362,10 @@ class SMCEnv(EpisodeStep, gym.Env):
         return info
 
     # -------------------------------------------------------------------------- rendering
-    def render(self):
-        """The current frame (``render_mode="rgb_array"``: uint8 (400, 640, 3)), drawn by
-        :mod:`smc_gym.render` from the state, reference and history; it changes nothing.
-        ``metadata["render_fps"]`` = 1 / dt: a video of one frame per step is real time."""
-        if self.render_mode is None:
-            gym.logger.warn(f"{self.env_id}: render() called without render_mode; pass render_mode='rgb_array'")
-            return None
-        if self._renderer is None:
-            from smc_gym.render import Renderer
-
-            self._renderer = Renderer(self.render_mode)
-        return self._renderer.frame(self._draw)
-
+    # render() and close(): smc_gym.render.RenderedEnv (a Renderer drawing _draw)
     def _draw(self, canvas) -> None:
         """Default drawing: each tracked position against its reference over time."""
         from smc_gym.render import draw_tracking
 
         draw_tracking(canvas, env_id=self.env_id, scenario=self.scenario.name, t=self._t, hist=self._history,
                       idx=self.position_index, names=[self.state_names[i] for i in self.position_index])
-
-    def close(self):
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-

@@ -10,6 +10,7 @@ from smc_gym.backend import SCALAR
 from smc_gym.config import Param
 from smc_gym.disturbances.sensors import quantize
 from smc_gym.dynamics import hover as hv
+from smc_gym.envs.attitude import REFERENCE_OBS_NAMES
 from smc_gym.envs.base import SMCEnv
 from smc_gym.errors import ConfigError
 
@@ -180,9 +181,7 @@ class QuanserHoverEnv(SMCEnv):
     obs_names = (
         "phi_m [rad]", "theta_m [rad]", "psi_m [rad]",
         "phidot_m [rad/s]", "thetadot_m [rad/s]", "psidot_m [rad/s]",
-        "phi_d [rad]", "theta_d [rad]", "psi_d [rad]",
-        "phidot_d [rad/s]", "thetadot_d [rad/s]", "psidot_d [rad/s]",
-        "phiddot_d [rad/s^2]", "thetaddot_d [rad/s^2]", "psiddot_d [rad/s^2]",
+        *REFERENCE_OBS_NAMES,
         "V1 [V]", "V2 [V]", "V3 [V]", "V4 [V]",
     )
     action_names = ("tau_phi [N m]", "tau_theta [N m]", "tau_psi [N m]")

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 from smc_gym.backend import SCALAR
 from smc_gym.config import Param
 from smc_gym.dynamics import qtr as qd
+from smc_gym.envs.attitude import REFERENCE_OBS_NAMES
 from smc_gym.envs.base import SMCEnv
 
 DEG = math.pi / 180.0
@@ -130,9 +131,7 @@ class QTRAttitudeEnv(SMCEnv):
     state_names = ("phi [rad]", "p [rad/s]", "theta [rad]", "q [rad/s]", "psi [rad]", "r [rad/s]")
     obs_names = (
         "phi_m [rad]", "theta_m [rad]", "psi_m [rad]",
-        "phi_d [rad]", "theta_d [rad]", "psi_d [rad]",
-        "phidot_d [rad/s]", "thetadot_d [rad/s]", "psidot_d [rad/s]",
-        "phiddot_d [rad/s^2]", "thetaddot_d [rad/s^2]", "psiddot_d [rad/s^2]",
+        *REFERENCE_OBS_NAMES,
         "L_prev [N m]", "M_prev [N m]", "N_prev [N m]",
     )
     action_names = ("L [N m]", "M [N m]", "N [N m]")

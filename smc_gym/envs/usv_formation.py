@@ -45,11 +45,11 @@ from smc_gym.envs.usv_task import (  # noqa: F401 - re-exported: the env card's 
     obs_size,
 )
 from smc_gym.errors import ConfigError, InvalidActionError
-from smc_gym.render import RealTimeMetadata
+from smc_gym.render import RealTimeMetadata, RenderedEnv
 from smc_gym.scenarios import Scenario, resolve_scenario
 
 
-class USVFormationParallelEnv(EpisodeStep, ParallelEnv):
+class USVFormationParallelEnv(RenderedEnv, EpisodeStep, ParallelEnv):
     """## Description
 
     Leader-follower formation of fully actuated unmanned surface vehicles, after D. Wang, M.
@@ -465,21 +465,9 @@ class USVFormationParallelEnv(EpisodeStep, ParallelEnv):
         return np.array(v, dtype=np.float64)
 
     # -------------------------------------------------------------------------- render
+    # render() and close(): smc_gym.render.RenderedEnv (a Renderer drawing _draw)
     def _snapshot(self):
         return (self._t, [list(x[:3]) for x in self._x], list(self._lead[0]))
-
-    def render(self):
-        """The current frame (``render_mode="rgb_array"``: uint8 (400, 640, 3)), drawn by
-        :mod:`smc_gym.render` from the state and history; it changes nothing.
-        ``metadata["render_fps"]`` = 1 / dt: a video of one frame per step is real time."""
-        if self.render_mode is None:
-            gym.logger.warn(f"{self.env_id}: render() called without render_mode; pass render_mode='rgb_array'")
-            return None
-        if self._renderer is None:
-            from smc_gym.render import Renderer
-
-            self._renderer = Renderer(self.render_mode)
-        return self._renderer.frame(self._draw)
 
     def _draw(self, canvas) -> None:
         """The vessels as hulls in the north-east plane with the leader, the desired slots and
@@ -488,10 +476,3 @@ class USVFormationParallelEnv(EpisodeStep, ParallelEnv):
 
         draw_usv(canvas, env_id=self.env_id, scenario=self.scenario.name, t=self._t, positions=[x[:3] for x in self._x],
                  leader=self._lead[0], offsets=self._offsets, hist=self._history, names=self.possible_agents)
-
-    def close(self) -> None:
-        if self._renderer is not None:
-            self._renderer.close()
-            self._renderer = None
-
-
