@@ -11,6 +11,8 @@ import signal
 import sys
 from dataclasses import dataclass, field
 
+from smc_gym._cli import field_docs as _field_docs
+
 
 @dataclass
 class LeaderboardArgs:
@@ -43,21 +45,6 @@ class LeaderboardArgs:
     address: str | None = None
     """Ray cluster to use with --backend ray, e.g. 10.0.0.1:6379 (default: RAY_ADDRESS if set,
     else a local Ray started for the run)."""
-
-
-def _field_docs(cls) -> dict[str, str]:
-    """Docstrings written under each dataclass field (read from the source)."""
-    import ast
-    import inspect
-    import textwrap
-
-    tree = ast.parse(textwrap.dedent(inspect.getsource(cls)))
-    body = tree.body[0].body
-    docs = {}
-    for a, b in zip(body, body[1:]):
-        if isinstance(a, ast.AnnAssign) and isinstance(b, ast.Expr) and isinstance(getattr(b, "value", None), ast.Constant):
-            docs[a.target.id] = " ".join(str(b.value.value).split())
-    return docs
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -115,7 +102,12 @@ def print_tables(result, console=None) -> None:
             con.print(tab)
     h = result.header
     con.print(f"{result.n_tasks} episodes ({result.n_cached} from cache) in {h['wall_time_s']:.1f} s; "
-              f"files in {result.out}/ (leaderboard.md, .csv, .json, index.html, plots/)")
+              f"files in {result.out}/ (leaderboard.md, .csv, .json, index.html, plots/, animations/)")
+    tm = h.get("timing")
+    if tm:
+        con.print(f"time split: episodes {tm['episodes_s']:.1f} s, reports and plots {tm['reports_s']:.1f} s, "
+                  f"animations +{tm['animations_s']:.1f} s (rendered in {tm.get('animations_render_s', 0.0):.1f} s alongside the "
+                  f"reports), page {tm['page_s']:.1f} s")
 
 
 def _sigterm(signum, frame):  # a terminated run exits like Ctrl-C: old results stay intact

@@ -356,7 +356,40 @@ def run_leaderboard(cfg: LeaderboardConfig, progress: bool = True) -> Leaderboar
         "n_episodes": len(tasks),
         "n_cached": n_cached,
     }
-    report.write_all(out, header, envs, plots=cfg.plots, wall_start=t0)
+    t_reports = time.perf_counter()
+    anim_errors: list[BaseException] = []
+    anim_wall = [0.0]
+
+    def animate() -> None:  # the page's animations, in --workers - 1 processes, while the reports are written
+        try:
+            from eval import animations
+
+            animations.write_animations(out, quick=cfg.quick, warn=warn, envs=envs,
+                                        processes=max(1, workers - 1))
+            anim_wall[0] = time.perf_counter() - t_reports
+        except Exception as exc:  # noqa: BLE001 - never a reason to fail the run
+            anim_errors.append(exc)
+
+    import threading
+
+    anim = threading.Thread(target=animate, name="smc-eval-animations", daemon=True)
+    anim.start()
+    try:
+        report.write_all(out, header, envs, plots=cfg.plots, wall_start=t0)
+        t_anim = time.perf_counter()
+    finally:
+        anim.join()
+    for exc in anim_errors:
+        warn(f"animations not written: {type(exc).__name__}: {exc}")
+    t_site = time.perf_counter()
     site.write_site(out)  # index.html, from the files just written and the episodes' trajectories
+    t_end = time.perf_counter()
+    # informational, md only (never in the csv or json): where the wall time went
+    # animations_s: the time the animations added after the reports (they overlap with them)
+    timing = {"episodes_s": t_reports - t0, "reports_s": t_anim - t_reports, "animations_s": t_site - t_anim,
+              "page_s": t_end - t_site, "animations_render_s": anim_wall[0]}
+    report.atomic.write_text(out / "leaderboard.md", report.md_text(
+        {**header, "wall_time_s": round(t_end - t0, 1), "timing": timing}, envs))
     header["wall_time_s"] = round(time.perf_counter() - t0, 1)
+    header["timing"] = {k: round(v, 2) for k, v in timing.items()}
     return LeaderboardResult(header, envs, out, len(tasks), n_cached, wall, warnings)

@@ -165,6 +165,12 @@ def md_text(header: dict, envs: dict) -> str:
         ("date", h["date"]),
         ("wall time (s)", "" if h.get("wall_time_s") is None else f"{h['wall_time_s']:.1f}"),
     ]
+    tm = h.get("timing")
+    if tm:  # informational, on the wall-time row (md only: the csv and the json never carry it)
+        a, b = rows[-1]
+        rows[-1] = (a, f"{b} (episodes {tm['episodes_s']:.1f} · reports and plots {tm['reports_s']:.1f} · "
+                       f"animations +{tm['animations_s']:.1f} (rendered in {tm.get('animations_render_s', 0.0):.1f}, "
+                       f"alongside the reports) · page {tm['page_s']:.1f})")
     L += [f"| {a} | {_esc(b)} |" for a, b in rows]
     L += ["", "Deterministic scenarios (nothing random, no sensor noise) are run once, on the first seed; "
           "stochastic ones on the first N seeds of the suite's list. Ranking per env and suite: score = mean over "

@@ -18,8 +18,13 @@
   recorded), entries overlaid in the Okabe-Ito palette with distinct dash patterns, episodes
   that ended early (falls) marked with an x at their last sample.
 
+* per env, when ``<out>/animations/`` has one (:mod:`eval.animations`, written by
+  ``smc-eval leaderboard``): a short GIF of its default scenario under the best-ranked entry of
+  its paper suite, embedded as a data URI with an alt text and a caption.
+
 ``smc-eval leaderboard`` writes the page with its other files; ``smc-eval site --out DIR`` and
-``python -m eval.site --out DIR`` rebuild it. The code: :mod:`eval.site_common` (formatting),
+``python -m eval.site --out DIR`` rebuild it (embedding the animations that exist; they are not
+re-rendered: ``python -m eval.animations --out DIR`` does that). The code: :mod:`eval.site_common` (formatting),
 :mod:`eval.site_traces` (which recorded episodes to plot), :mod:`eval.site_tables`,
 :mod:`eval.site_plots` (:mod:`eval.site_svg` draws), this module the page.
 
@@ -179,6 +184,9 @@ def build_page(out: Path, lb: dict, traces: dict | None = None, registered: set[
     traces = traces if traces is not None else {}
     envs = lb.get("envs", {})
     kinds_present: set[str] = set()
+    from eval.animations import read_animations
+
+    anims = read_animations(out)
     nav, sections = [], []
     for env_id, env in envs.items():
         plant = env.get("plant", "")
@@ -198,6 +206,8 @@ def build_page(out: Path, lb: dict, traces: dict | None = None, registered: set[
         kinds_present.update(kinds.values())
         parts = [head, f'<p class="small">Primary metric <code>{_e(env.get("primary"))}</code>: '
                        f'{_e(env.get("primary_definition", ""))}. Lower is better.</p>']
+        if env_id in anims:
+            parts.append(_animation_html(out, env, anims[env_id]))
         for suite, s in _suites(env):
             sid = slug("suite", plant, suite)
             scen = list(s.get("scenarios", {}))
@@ -262,6 +272,27 @@ def build_page(out: Path, lb: dict, traces: dict | None = None, registered: set[
         'scenario menus filter each suite. Colours: Okabe–Ito palette, each entry also has its own dash pattern.</footer>'
         f"<script>\n{_asset('site.js')}</script></body></html>\n"
     )
+
+
+def _animation_html(out: Path, env: dict, a: dict) -> str:
+    """The env's animation (``animations/<plant>.gif``) as an ``<img>`` with a data URI (the page
+    stays one file), its alt text and caption naming the env, scenario, seed and policy."""
+    import base64
+
+    data = base64.b64encode((out / "animations" / str(a["file"])).read_bytes()).decode("ascii")
+    title = (env.get("title") or env.get("env_id", "")).split(" (")[0]
+    entry, scen = str(a.get("entry", "")), str(a.get("scenario", ""))
+    secs, fps = float(a.get("seconds", 0)), float(a.get("fps", 0))
+    alt = (f"Animation of {title} ({a.get('env_id', '')}) in scenario {scen}, seed {a.get('seed', '')}, "
+           f"under {entry}: {secs:.0f} s of simulated time in real time")
+    fb = a.get("fallbacks") or []
+    why = (f" ({len(fb)} higher-ranked entr{'y' if len(fb) == 1 else 'ies'} could not be recorded)" if fb else "")
+    cap = (f'Default scenario <code>{_e(scen)}</code> (paper suite, seed {_e(a.get("seed", ""))}) under '
+           f'<code>{_e(entry)}</code>, the best-ranked entry of the paper suite{_e(why)}: {secs:.0f} s of simulated '
+           f'time, real time at {fps:.0f} fps · <a href="{href("animations/" + str(a["file"]))}">GIF</a>')
+    return (f'<figure class="anim"><img src="data:image/gif;base64,{data}" alt="{_e(alt)}" '
+            f'width="{int(a.get("width", 0)) or 480}" height="{int(a.get("height", 0)) or 300}" decoding="async">'
+            f'<figcaption class="small muted">{cap}</figcaption></figure>')
 
 
 def _suites(env: dict) -> list[tuple[str, dict]]:

@@ -357,3 +357,44 @@ def test_quick_trajectories_have_the_documented_keys(quick_leaderboard):
                 assert "xy" not in keys
         seen.add(meta["env_id"])
     assert seen == {e for e, v in lb["envs"].items() if v["status"] == "ok"}
+
+
+def test_quick_animations_one_per_env_small_and_kept_by_smc_eval_site(quick_leaderboard, tmp_path):
+    """<out>/animations/<plant>.gif per evaluated env: the paper suite's first scenario and seed
+    under its best-ranked (non-user) entry, small in --quick; ``smc-eval site`` embeds the
+    existing files without re-rendering them, and builds the page without them too."""
+    from PIL import Image
+
+    from eval import cli
+    from eval.protocol import PROTOCOLS
+    from eval.site_common import _registered, entry_kind
+
+    out = tmp_path / "lb"
+    shutil.copytree(quick_leaderboard, out)
+    lb = json.loads((out / "leaderboard.json").read_text())
+    meta = json.loads((out / "animations" / "animations.json").read_text())
+    ok = {e: v for e, v in lb["envs"].items() if v["status"] == "ok"}
+    assert set(meta) == set(ok)
+    for env_id, m in meta.items():
+        paper = ok[env_id]["suites"]["paper"]
+        first = next(x for x in PROTOCOLS[env_id].paper if x in paper["scenarios"])
+        assert m["scenario"] == first and m["seed"] == paper["scenarios"][first]["seeds"][0] == 200000
+        ranked = [r for r in paper["ranking"] if r["rank"] is not None
+                  and entry_kind(r["entry"], ok[env_id]["plant"], _registered()) != "user"]
+        best = min(ranked, key=lambda r: (r["rank"], "#" in r["entry"], r["entry"]))
+        assert m["entry"] == best["entry"] or m["fallbacks"], (m, best)
+        gif = out / "animations" / m["file"]
+        assert gif.name == f"{ok[env_id]['plant']}.gif" and 0 < gif.stat().st_size < 400_000, m
+        with Image.open(gif) as im:
+            assert im.format == "GIF" and im.size == (m["width"], m["height"]) and im.n_frames == m["frames"] > 10
+    page = (out / "index.html").read_text(encoding="utf-8")
+    assert page.count('<figure class="anim"><img src="data:image/gif;base64,') == len(meta)
+    stamps = {f.name: f.stat().st_mtime_ns for f in (out / "animations").iterdir()}
+    (out / "index.html").unlink()
+    assert cli.main(["site", "--out", str(out)]) == 0
+    assert (out / "index.html").read_text(encoding="utf-8") == page  # same page, animations not re-rendered
+    assert {f.name: f.stat().st_mtime_ns for f in (out / "animations").iterdir()} == stamps
+    shutil.rmtree(out / "animations")
+    assert cli.main(["site", "--out", str(out)]) == 0
+    assert '<figure class="anim">' not in (out / "index.html").read_text(encoding="utf-8")
+    assert "animation" not in (out / "leaderboard.csv").read_text()

@@ -219,6 +219,28 @@ def test_disturbance_and_usv_path_plots_render(loaded, site_dir):
     assert page.locator("text=Not recorded in this results folder").count() == 0
 
 
+def test_every_animation_loads(loaded, site_dir):
+    """One animation per evaluated env (<out>/animations/<plant>.gif of the --quick run), in
+    the env's section, embedded (a data URI: nothing fetched), decoded by the browser."""
+    page = loaded.page
+    page.evaluate("() => Promise.all(Array.from(document.images).map(i => i.decode().catch(() => null)))")
+    info = page.locator("figure.anim img").evaluate_all("""is => is.map(i => ({
+        env: i.closest('section.env').dataset.env, w: i.naturalWidth, h: i.naturalHeight, complete: i.complete,
+        src: i.getAttribute('src').slice(0, 22), alt: i.alt,
+        caption: i.closest('figure').querySelector('figcaption').textContent}))""")
+    lb = json.loads((site_dir / "leaderboard.json").read_text())
+    ok = {e for e, v in lb["envs"].items() if v["status"] == "ok"}
+    assert sorted(d["env"] for d in info) == sorted(ok), info
+    meta = json.loads((site_dir / "animations" / "animations.json").read_text())
+    for d in info:
+        assert d["complete"] and d["w"] > 0 and d["h"] > 0, d
+        assert d["src"] == "data:image/gif;base64,", d
+        m = meta[d["env"]]
+        for word in (d["env"], m["scenario"], m["entry"]):
+            assert word in d["alt"], (word, d)
+        assert m["scenario"] in d["caption"] and m["entry"] in d["caption"], d
+
+
 def _pixels(png: Path) -> np.ndarray:
     from PIL import Image
 
