@@ -227,16 +227,19 @@ def _paper_metrics(proto, traj, e, ts, u, names, T, scenario, y_all, r_all) -> d
     return out
 
 
+def _per_axis(metrics: tuple[tuple[str, str, str], ...]) -> tuple[tuple[str, str, str], ...]:
+    """(name, unit, description) of each metric for each attitude axis, axis-major."""
+    return tuple((f"{k}_{nm}", unit, desc) for nm in ("roll", "pitch", "yaw") for k, unit, desc in metrics)
+
+
 PAPER_METRICS: dict[str, tuple[tuple[str, str, str], ...]] = {
     # plant -> (name, unit, description)
     "cartpole": (
         ("tv_edot_ss", "rad/s", "total variation of edot = thetadot - thetadot_d over t >= T/2 (C4 in docs/cartpole.md#claim-table)"),
         ("final_abs_xc", "m", "final |x_c| (reported, not scored)"),
     ),
-    "qtr": tuple(
-        (f"{k}_{nm}", unit, desc)
-        for nm in ("roll", "pitch", "yaw")
-        for k, unit, desc in (
+    "qtr": _per_axis(
+        (
             ("ise", "deg^2 s", "ISE of one channel"),
             ("max_e_ss", "deg", "max |e| on [T/2, T] (docs/qtr.md#acceptance-tests: [10, 20] s)"),
             ("tv_u", "N m", "TV(u) = sum_(k>=1) |u_k - u_(k-1)| (T2 in docs/qtr.md#acceptance-tests)"),
@@ -244,10 +247,8 @@ PAPER_METRICS: dict[str, tuple[tuple[str, str, str], ...]] = {
             ("t90", "s", "first t_k with angle >= 0.9 xd (step scenarios)"),
         )
     ),
-    "hover": tuple(
-        (f"{k}_{nm}", unit, desc)
-        for nm in ("roll", "pitch", "yaw")
-        for k, unit, desc in (
+    "hover": _per_axis(
+        (
             ("mqe", "deg^2", "MQE of one axis (paper Table 3)"),
             ("max_e_ss", "deg", "max |e| on [T/2, T]"),
         )
@@ -400,6 +401,15 @@ def episode_trajectory(traj, proto: EnvProtocol, env, task: EpisodeTask, scenari
     return trajectories.as_dict(z)
 
 
+def close_quietly(env) -> None:
+    """Close an env (or nothing) at the end of an episode or a probe; a failing close is no result."""
+    if env is not None:
+        try:
+            env.close()
+        except Exception:  # noqa: BLE001
+            pass
+
+
 def run_episode(task: EpisodeTask) -> dict:
     """Run one episode; return ``{"key", "task", "status", "error", "metrics", "trace",
     "trajectory"}`` (``trajectory``: :func:`episode_trajectory` of an episode that completed)."""
@@ -438,10 +448,6 @@ def run_episode(task: EpisodeTask) -> dict:
         res["error"] = " ".join(msg.split())[:400]
         res["traceback"] = traceback.format_exc(limit=6)[-2000:]
     finally:
-        if env is not None:
-            try:
-                env.close()
-            except Exception:  # noqa: BLE001
-                pass
+        close_quietly(env)
     res["wall_s"] = time.perf_counter() - t0  # informational; never written to the result files
     return res

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from eval.cache import cache_dir
-from eval.episodes import EpisodeTask, make_entry_policy, make_env
+from eval.episodes import EpisodeTask, close_quietly, make_entry_policy, make_env
 from eval.protocol import MAX_EPISODES, PROTOCOLS, SUITES, EnvProtocol, suite_seeds
 from eval.trajectories import DIRNAME as TRAJECTORY_DIR
 
@@ -280,11 +280,7 @@ def probe_user_entry(ue, plan: EnvPlan) -> None:
     except Exception as exc:  # noqa: BLE001 - any failure refuses the entry, before the others run
         raise InvalidArgument(f"{where}: {_one_line(f'{type(exc).__name__}: {exc}')[:400]}") from exc
     finally:
-        if env is not None:
-            try:
-                env.close()
-            except Exception:  # noqa: BLE001
-                pass
+        close_quietly(env)
 
 
 def plan_tasks(plans: list[EnvPlan], fingerprint: dict) -> list[EpisodeTask]:

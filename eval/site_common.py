@@ -11,6 +11,8 @@ from urllib.parse import quote
 
 import numpy as np
 
+from eval.site_svg import sci_parts
+
 KINDS = {
     "smc": "SMC baseline",
     "residual": "residual RL",
@@ -77,10 +79,9 @@ def fmt(x: float | None, digits: int = 4) -> str:
         return "∞" if x > 0 else "−∞"
     if x == 0:
         return "0"
-    a = abs(x)
-    if a >= 1e5 or a < 1e-3:
-        m, ex = f"{x:.{digits - 1}e}".split("e")
-        return f"{m}×10<sup>{int(ex)}</sup>"
+    sp = sci_parts(x, digits, 1e5)
+    if sp is not None:
+        return f"{sp[0]}×10<sup>{sp[1]}</sup>"
     return f"{x:.{digits}g}"
 
 

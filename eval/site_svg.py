@@ -72,13 +72,22 @@ def nice_ticks(lo: float, hi: float, n: int = 5) -> list[float]:
     return out
 
 
+def sci_parts(x: float, digits: int, large: float) -> tuple[str, int] | None:
+    """``(mantissa, exponent)`` of ``x`` with ``digits`` significant digits when it is at least
+    ``large`` or below 1e-3 in magnitude (written in powers of ten), else None (0 is never)."""
+    a = abs(x)
+    if x == 0 or 1e-3 <= a < large:
+        return None
+    m, ex = f"{x:.{digits - 1}e}".split("e")
+    return m, int(ex)
+
+
 def fmt_tick(v: float, step: float | None = None) -> str:
     if v == 0:
         return "0"
-    a = abs(v)
-    if a >= 1e4 or a < 1e-3:
-        m, ex = f"{v:.0e}".split("e")
-        return f"{m}e{int(ex)}"
+    sp = sci_parts(v, 1, 1e4)
+    if sp is not None:
+        return f"{sp[0]}e{sp[1]}"
     if step is not None and step < 1:
         d = min(6, max(0, -math.floor(math.log10(step) + 1e-9)))
         return f"{v:.{d}f}"
