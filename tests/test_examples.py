@@ -74,7 +74,7 @@ def test_03_pettingzoo_usv(tmp_path):
 
 def test_04_evaluate_own_checkpoint(tmp_path):
     out = run_example("04_evaluate_own_checkpoint.py", "--timesteps", "512", "--seeds", "900",
-                      "--duration", "3", "--leaderboard", cwd=tmp_path, timeout=240.0)
+                      "--duration", "3", cwd=tmp_path, timeout=240.0)
     run = tmp_path / "runs" / "example_tiny"
     assert (run / "model.zip").is_file() and (run / "model.zip.json").is_file()
     assert "$ smc-train --env smc_gym/CartPoleResidual-v0" in out
@@ -83,6 +83,6 @@ def test_04_evaluate_own_checkpoint(tmp_path):
     # the SB3 route (train.make_env + PPO.load) plays the same episode as agents.load_run
     sb3 = number(r"SB3 route .*: IAE ([0-9.]+)", out)
     assert abs(sb3 - mine) <= 1e-4 * max(1.0, mine), (sb3, mine)
+    # the leaderboard command is printed (scoring a run folder on the leaderboard is run by
+    # tests/test_readme.py and tests/test_run_policy.py; `--leaderboard` runs it here too)
     assert "$ smc-eval leaderboard --quick --envs smc_gym/CartPole-v0 --policy mine=" in out
-    assert re.search(r"\bmine\b.*\bok\b", out), out  # our run ranked in the table
-    assert (tmp_path / "results" / "example_leaderboard" / "leaderboard.md").is_file()

@@ -83,7 +83,11 @@ def test_sigterm_saves_checkpoint_exits_and_resumes(tmp_path):
     assert len(meta["segments"]) == 2 and meta["segments"][1]["start_timesteps"] == stopped_at
 
 
-def test_sigkill_after_periodic_checkpoint_loses_only_recent_steps(tmp_path):
+@pytest.mark.slow
+def test_sigkill_after_periodic_checkpoint_loses_only_recent_steps(tmp_path, request):
+    if "slow" not in (request.config.getoption("-m") or ""):
+        pytest.skip("superseded in CI by tests/test_resume_exact.py::test_ppo_sigkill_after_checkpoint_then_resume_"
+                    "is_bit_identical (a real SIGKILL, weights equal); run with -m slow")
     from stable_baselines3 import PPO
 
     out = tmp_path / "run"
@@ -102,7 +106,10 @@ def test_sigkill_after_periodic_checkpoint_loses_only_recent_steps(tmp_path):
 
 
 @pytest.mark.slow
-def test_sac_checkpoint_holds_replay_buffer_and_resumes(tmp_path):
+def test_sac_checkpoint_holds_replay_buffer_and_resumes(tmp_path, request):
+    if "slow" not in (request.config.getoption("-m") or ""):
+        pytest.skip("superseded in CI by tests/test_resume_exact.py's SAC kill-and-resume (weights equal) and "
+                    "tests/test_train_security.py's replay-buffer files; run with -m slow")
     from stable_baselines3 import SAC
 
     out = tmp_path / "run"
