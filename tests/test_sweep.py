@@ -103,7 +103,11 @@ def test_a_trial_that_fails_is_reported_and_the_others_run(tmp_path):
     assert rows[0]["status"].startswith("failed: ConfigError"), rows
 
 
-def test_killed_sweep_driver_is_resumed_by_rerunning_it(tmp_path):
+@pytest.mark.slow
+def test_killed_sweep_driver_is_resumed_by_rerunning_it(tmp_path, request):
+    if "slow" not in (request.config.getoption("-m") or ""):
+        pytest.skip("CI runs the Ray sweep whose trial worker is killed and resumed (tests/test_ray.py) and the "
+                    "local sweep's resume to a new total; this local killed-driver case: run with -m slow")
     import os
     import signal
     import subprocess
