@@ -200,6 +200,18 @@ class Param:
         return f"a {self.kind} in {rng}{extra}{none}"
 
 
+
+def time_settings(dt: Any, duration: Any, substeps: Any, defaults: tuple[float, float, int],
+                  where: str) -> tuple[float, float, int, int]:
+    """``(dt, duration, substeps, max_steps)`` of an env, each checked (None: the ``defaults``
+    ``(dt, duration, substeps)`` of the env class and its scenario): every env's constructor
+    resolves its time settings through this one rule."""
+    dt = check_dt(defaults[0] if dt is None else dt, where)
+    duration = check_duration(defaults[1] if duration is None else duration, where)
+    substeps = check_substeps(defaults[2] if substeps is None else substeps, where)
+    return dt, duration, substeps, episode_steps(duration, dt, where)
+
+
 def _to_float(name: str, value: Any, where: str) -> float:
     try:
         return float(value)

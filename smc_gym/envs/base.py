@@ -41,11 +41,8 @@ from gymnasium import spaces
 from smc_gym.backend import SCALAR
 from smc_gym.config import (
     Param,
-    check_dt,
-    check_duration,
-    check_substeps,
-    episode_steps,
     resolve_settings,
+    time_settings,
 )
 from smc_gym.dynamics.integrators import rk4
 from smc_gym.envs.step import EpisodeStep, divergence
@@ -125,10 +122,8 @@ class SMCEnv(RenderedEnv, EpisodeStep, gym.Env):
             self.schema, self.scenario.settings, kwargs, f"{self.env_id} (scenario {self.scenario.name!r})"
         )
         where = f"{self.env_id} (scenario {self.scenario.name!r})"
-        self.dt = check_dt(self.default_dt if dt is None else dt, where)
-        self.duration = check_duration(self.scenario.duration if duration is None else duration, where)
-        self.substeps = check_substeps(self.default_substeps if substeps is None else substeps, where)
-        self.max_steps = episode_steps(self.duration, self.dt, where)
+        self.dt, self.duration, self.substeps, self.max_steps = time_settings(
+            dt, duration, substeps, (self.default_dt, self.scenario.duration, self.default_substeps), where)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(f"{self.env_id}: render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode

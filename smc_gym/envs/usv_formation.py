@@ -19,11 +19,8 @@ from smc_gym import jit
 from smc_gym.backend import SCALAR
 from smc_gym.config import (
     Param,
-    check_dt,
-    check_duration,
-    check_substeps,
-    episode_steps,
     resolve_settings,
+    time_settings,
 )
 from smc_gym.dynamics import usv as dyn
 from smc_gym.dynamics.integrators import rk4
@@ -202,10 +199,8 @@ class USVFormationParallelEnv(RenderedEnv, EpisodeStep, ParallelEnv):
                 f"{where}: a USV scenario needs the formation (graph and offsets); build it with "
                 "smc_gym.scenarios.usv.formation_scenario"
             )
-        self.dt = check_dt(self.default_dt if dt is None else dt, where)
-        self.duration = check_duration(sc.duration if duration is None else duration, where)
-        self.substeps = check_substeps(self.default_substeps if substeps is None else substeps, where)
-        self.max_steps = episode_steps(self.duration, self.dt, where)
+        self.dt, self.duration, self.substeps, self.max_steps = time_settings(
+            dt, duration, substeps, (self.default_dt, sc.duration, self.default_substeps), where)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(f"{where}: render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode
