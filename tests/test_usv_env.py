@@ -10,7 +10,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.utils.env_checker import check_env
-from pettingzoo.test import api_test, parallel_api_test, parallel_seed_test, seed_test
+from pettingzoo.test import parallel_api_test
 
 import smc_gym  # noqa: F401 - registers the ids
 from agents import make_policy
@@ -47,15 +47,6 @@ def test_module_layout():
 @pytest.mark.parametrize("scenario", ["usv_paper_ex1", "usv_triangle3"])
 def test_parallel_api(scenario):
     parallel_api_test(usv_formation_v0.parallel_env(scenario=scenario), num_cycles=300)
-
-
-def test_parallel_seed():
-    parallel_seed_test(lambda: usv_formation_v0.parallel_env(scenario="usv_train"), num_cycles=100)
-
-
-def test_aec_api_and_seed():
-    api_test(usv_formation_v0.env(), num_cycles=100)
-    seed_test(lambda: usv_formation_v0.env(scenario="usv_train"), num_cycles=50)
 
 
 def test_spaces_cached_float64_and_limits():

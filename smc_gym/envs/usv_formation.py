@@ -18,7 +18,9 @@ from pettingzoo import ParallelEnv
 from smc_gym import jit
 from smc_gym.backend import SCALAR
 from smc_gym.config import (
+    MAX_EPISODE_STEPS,
     Param,
+    integer_in,
     resolve_settings,
     time_settings,
 )
@@ -138,7 +140,8 @@ class USVFormationParallelEnv(RenderedEnv, EpisodeStep, ParallelEnv):
 
     ## Episode End
 
-    Truncated for all agents at the scenario's duration (30 s = 3000 steps); a step after
+    Truncated for all agents at the scenario's duration (30 s = 3000 steps) or after
+    ``max_cycles`` steps, whichever comes first (``max_steps``); a step after
     the episode ended (or before the first reset) raises ``gymnasium.error.ResetNeeded``. A non-finite
     state or one beyond ``STATE_BOUNDS`` terminates all agents (``infos[a]["diverged"]``
     True) and the last finite observations are returned.
@@ -146,8 +149,10 @@ class USVFormationParallelEnv(RenderedEnv, EpisodeStep, ParallelEnv):
     ## Arguments
 
     ``usv_formation_v0.parallel_env(scenario="usv_paper_ex1", dt=0.01, substeps=10,
-    duration=None, disturbance_scale=None, deltaD_mode=None, render_mode=None)``; None means
-    "the scenario's value". ``scenario`` is a name or a ``USVScenario``
+    duration=None, max_cycles=None, disturbance_scale=None, deltaD_mode=None,
+    render_mode=None)`` (``env(...)``: the same); None means "the scenario's value"
+    (``max_cycles``: PettingZoo's, an integer >= 1 of steps; None = no limit beyond the
+    duration). ``scenario`` is a name or a ``USVScenario``
     (:func:`smc_gym.scenarios.usv.formation_scenario`). ``reset(seed=..., options=...)``:
     options are accepted and ignored.
 
@@ -187,6 +192,7 @@ class USVFormationParallelEnv(RenderedEnv, EpisodeStep, ParallelEnv):
         dt: float | None = None,
         duration: float | None = None,
         substeps: int | None = None,
+        max_cycles: int | None = None,
         render_mode: str | None = None,
         **kwargs: Any,
     ) -> None:
@@ -199,8 +205,9 @@ class USVFormationParallelEnv(RenderedEnv, EpisodeStep, ParallelEnv):
                 f"{where}: a USV scenario needs the formation (graph and offsets); build it with "
                 "smc_gym.scenarios.usv.formation_scenario"
             )
-        self.dt, self.duration, self.substeps, self.max_steps = time_settings(
+        self.dt, self.duration, self.substeps, self._duration_steps = time_settings(
             dt, duration, substeps, (self.default_dt, sc.duration, self.default_substeps), where)
+        self.max_cycles = max_cycles  # sets max_steps
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ConfigError(f"{where}: render_mode must be one of {self.metadata['render_modes']}, got {render_mode!r}")
         self.render_mode = render_mode
@@ -251,6 +258,21 @@ class USVFormationParallelEnv(RenderedEnv, EpisodeStep, ParallelEnv):
     @property
     def t(self) -> float:
         return self._t
+
+    @property
+    def max_cycles(self) -> int | None:
+        """PettingZoo's ``max_cycles``: every agent is truncated after this many steps (None:
+        at the duration only); ``max_steps`` is whichever comes first. Settable, as
+        ``parallel_api_test`` does: the next step truncates if the episode is that long."""
+        return self._max_cycles
+
+    @max_cycles.setter
+    def max_cycles(self, value: int | None) -> None:
+        if value is not None:
+            value = integer_in("max_cycles", value, f"{self.env_id} (scenario {self.scenario.name!r})", 1,
+                               MAX_EPISODE_STEPS)
+        self._max_cycles = value
+        self.max_steps = self._duration_steps if value is None else min(value, self._duration_steps)
 
     # ------------------------------------------------------------------------ dynamics
     def _deriv_fn(self, ep: USVEpisode, xp):

@@ -4,6 +4,12 @@
   (:class:`~smc_gym.envs.usv_formation.USVFormationParallelEnv`, unwrapped);
 * ``env(**kwargs)``: its AEC view, ``parallel_to_aec`` plus ``OrderEnforcingWrapper``.
 
+Both take the same keyword arguments, PettingZoo's ``max_cycles`` among them (every agent is
+truncated after that many steps, or at the scenario's duration if that comes first), so
+``pettingzoo.test``'s ``parallel_api_test``, ``api_test``, ``parallel_seed_test``,
+``seed_test``, ``max_cycles_test`` (on this module) and ``render_test`` all apply
+(``tests/test_pettingzoo_suite.py``).
+
 The env card is the docstring of :class:`~smc_gym.envs.usv_formation.USVFormationParallelEnv`.
 """
 

@@ -54,7 +54,8 @@ class USVFormationGymEnv(gym.Env):
 
     Those of the parallel env: ``gym.make("smc_gym/USVFormation-v0", scenario="usv_paper_ex1",
     dt=0.01, substeps=10, duration=None, disturbance_scale=None, deltaD_mode=None,
-    render_mode=None)``.
+    max_cycles=None, render_mode=None)`` (``max_cycles``: PettingZoo's step limit, truncating
+    at whichever of it and the duration comes first).
 
     ## Version History
 
