@@ -95,7 +95,7 @@ def main() -> None:
     print("saved residual_ppo.zip (load with PPO.load('residual_ppo.zip'))")
     print("smc-train equivalent: smc-train --env smc_gym/CartPoleResidual-v0 --algo ppo "
           f"--timesteps {args.timesteps} --set n_steps=256 --n-envs 2 --out runs/my_residual")
-    print("  (smc-train adds its recipe from train/hyperparams/ppo.yml: warm start, scenario mix, reward terms)")
+    print("  (smc-train adds its recipe from train/hyperparams/ppo.smc.yml: warm start, scenario mix, reward terms)")
 
 
 if __name__ == "__main__":

@@ -42,7 +42,7 @@ QUICK = os.environ.get("SMC_EXAMPLES_QUICK") == "1"
 
 def train_tiny_run(out: Path, timesteps: int) -> None:
     """A deliberately tiny smc-train run (seconds, not hours). Its recipe for this id
-    (train/hyperparams/ppo.yml) starts from a behaviour-cloned warm start, shrunk here too."""
+    (train/hyperparams/ppo.smc.yml) starts from a behaviour-cloned warm start, shrunk here too."""
     args = ["--env", TRAIN_ID, "--algo", "ppo", "--timesteps", str(timesteps), "--seed", "0",
             "--n-envs", "2", "--set", "n_steps=256",          # PPO rollout: 2 envs x 256 steps
             "--set", "warm_start.steps=2000", "--set", "warm_start.epochs=10",  # smaller warm start

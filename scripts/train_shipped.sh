@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The exact commands that produced the shipped policies in agents/trained/ (run from the repo
 # root with the project's venv active). Each agents/trained/*/run.json records the command,
-# the resolved config (config.yml, = the train/hyperparams/ppo.yml entry of its env id) and the
+# the resolved config (config.yml, = the merge of the train/hyperparams/ppo.yml and ppo.smc.yml entries of its env id) and the
 # seeds; policy.json the model file shipped and its timesteps. Runs on the 2-core build machine,
 # two at a time under `nice -n 5`, torch 1 thread, DummyVecEnv (812 agent steps/s against 621
 # for SubprocVecEnv on the QTR residual, 4 envs, alone on the machine). The runs with

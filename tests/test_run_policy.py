@@ -25,8 +25,8 @@ import smc_gym  # noqa: E402,F401
 from eval import checkpoints as C  # noqa: E402
 from train.runner import ObsSelect  # noqa: E402 - the observation selection smc-train applies
 
-RES_IDX = [0, 1, 4, 5, 6, 7]  # train/hyperparams/ppo.yml, smc_gym/CartPoleResidual-v0
-RL_IDX = [0, 1, 4, 5, 6]  # train/hyperparams/ppo.yml, smc_gym/CartPole-v0
+RES_IDX = [0, 1, 4, 5, 6, 7]  # train/hyperparams/ppo.smc.yml, smc_gym/CartPoleResidual-v0
+RL_IDX = [0, 1, 4, 5, 6]  # train/hyperparams/ppo.smc.yml, smc_gym/CartPole-v0
 REPO = Path(__file__).resolve().parents[1]
 
 

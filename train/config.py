@@ -1,29 +1,41 @@
 """Hyperparameters as YAML keyed by env id, in the layout of rl-baselines3-zoo.
 
-One file per algorithm (``train/hyperparams/ppo.yml``, ``sac.yml``, ``td3.yml``); each top-level
-key is an env id (``smc_gym/CartPoleResidual-v0``, ``usv_formation_v0``, ...) or ``default``
-(used for ids without an entry). An entry mixes the zoo's run keys with the algorithm's
-constructor keywords:
+Two files per algorithm in ``train/hyperparams/``, each keyed by env id
+(``smc_gym/CartPoleResidual-v0``, ``usv_formation_v0``, ...) or ``default`` (used for ids
+without an entry in that file):
 
-* run keys (:data:`RUN_KEYS`): ``n_timesteps``, ``n_envs``, ``policy``, ``normalize``,
-  ``env_kwargs`` (passed to ``gym.make``), ``eval_env_kwargs`` (overrides for evaluation), ``train_scenarios`` (one is drawn per episode),
-  ``eval_scenarios``, ``eval_seeds``, ``eval_episodes``, ``chatter_coef`` (training-reward
-  penalty per unit of normalised ``|u_k - u_(k-1)|``), ``abs_error_coef``/``abs_error_scale``
-  (training-reward penalty ``coef dt sum|e|/scale``, aligned with IAE), ``obs_indices``
-  (agent-observation entries kept), ``rescale_action`` (pure RL: the agent acts in [-1, 1],
-  rescaled to the physical Box), ``termination_penalty``, ``action_coef`` (``coef dt mean(a^2)``), ``train_variants`` (env-kwarg overrides crossed with
-  ``train_scenarios``), ``max_wall_time_s`` (training ends, as done, past this
-  wall time), ``warm_start`` (behaviour cloning of a scripted expert before PPO,
-  :mod:`train.warmstart`), ``base_action_in_obs`` (residual runs: append the normalised base
-  action to the agent's observation, default true), ``train_seed_range``, ``noise_type``/``noise_std`` (TD3);
-* everything else goes to the SB3 algorithm (``learning_rate``, ``n_steps``, ``gamma``, ...);
-  ``policy_kwargs`` is a plain mapping (``net_arch``, ``activation_fn`` as a name such as
-  ``"tanh"``, ``log_std_init``), never a string to evaluate (the zoo evaluates strings; we
-  don't run code from config files).
+* ``<algo>.yml`` (``ppo.yml``, ``sac.yml``, ``td3.yml``) is a file rl-baselines3-zoo reads as it
+  is (``python -m rl_zoo3.train --algo ppo --env ID --gym-packages smc_gym -conf
+  train/hyperparams/ppo.yml``): it holds only the run keys the zoo reads itself
+  (:data:`ZOO_RUN_KEYS`: ``n_timesteps``, ``n_envs``, ``policy``, ``normalize``, ``env_kwargs``
+  (passed to ``gym.make``), ``noise_type``/``noise_std`` (off-policy action noise)) and keywords
+  of the SB3 algorithm (``learning_rate``, ``n_steps``, ``gamma``, ...), since the zoo passes
+  every other key to the algorithm's constructor;
+* ``<algo>.smc.yml`` holds smc-train's own run keys (:data:`SMC_KEYS`), which the zoo never
+  sees: ``eval_env_kwargs`` (overrides for evaluation), ``train_scenarios`` (one is drawn per
+  episode), ``eval_scenarios``, ``eval_seeds``, ``eval_episodes``, ``chatter_coef``
+  (training-reward penalty per unit of normalised ``|u_k - u_(k-1)|``),
+  ``abs_error_coef``/``abs_error_scale`` (training-reward penalty ``coef dt sum|e|/scale``,
+  aligned with IAE), ``obs_indices`` (agent-observation entries kept), ``rescale_action`` (pure
+  RL: the agent acts in [-1, 1], rescaled to the physical Box), ``termination_penalty``,
+  ``action_coef`` (``coef dt mean(a^2)``), ``train_variants`` (env-kwarg overrides crossed with
+  ``train_scenarios``), ``max_wall_time_s`` (training ends, as done, past this wall time),
+  ``warm_start`` (behaviour cloning of a scripted expert before PPO, :mod:`train.warmstart`),
+  ``base_action_in_obs`` (residual runs: append the normalised base action to the agent's
+  observation, default true), ``train_seed_range``, ``select_by``. The file is optional (a
+  hyperparameter folder of zoo files alone works); a key of the other kind in either file is
+  refused, naming the file it belongs in.
 
-Overrides: ``--config FILE`` (a YAML file with the same layout, or a flat mapping applied to
-the env's entry) and ``--set key=value`` (value parsed as YAML; dotted keys reach nested
-mappings: ``policy_kwargs.net_arch=[32,32]``).
+``policy_kwargs`` is a plain mapping (``net_arch``, ``activation_fn`` as a name such as
+``"tanh"``, ``log_std_init``), never a string to evaluate (the zoo evaluates strings; we don't
+run code from config files; a name for ``activation_fn`` is smc-train's, the zoo needs a class,
+so the shipped files leave it out).
+
+Overrides: ``--config FILE`` (a YAML file with the same layout, both kinds of keys in one entry,
+or a flat mapping applied to the env's entry) and ``--set key=value`` (value parsed as YAML;
+dotted keys reach nested mappings: ``policy_kwargs.net_arch=[32,32]``).
+
+The layout and the zoo command: docs/training.md#hyperparameter-files.
 
 Every YAML here (hyperparameter files, ``--config``, ``--set`` values, a run's ``config.yml``)
 is read by smc_gym's one safe loader (:mod:`smc_gym.yamlio`): plain data only, no anchors or
@@ -45,6 +57,7 @@ __all__ = ["SafeLoader", "dump_yaml", "load_yaml_file", "parse_value", "resolve_
 
 HYPERPARAMS_DIR = Path(__file__).resolve().parent / "hyperparams"
 ALGOS = ("ppo", "sac", "td3")
+SMC_SUFFIX = ".smc.yml"  # <algo>.smc.yml: smc-train's own keys, beside the zoo's <algo>.yml
 
 RUN_KEYS = frozenset(
     {
@@ -75,6 +88,12 @@ RUN_KEYS = frozenset(
         "select_by",
     }
 )
+# The run keys rl-baselines3-zoo reads itself (rl_zoo3/exp_manager.py pops them before building
+# the algorithm); they stay in <algo>.yml. The zoo pops a few more (frame_stack, env_wrapper,
+# vec_env_wrapper, callback, monitor_kwargs) that smc-train does not take.
+ZOO_RUN_KEYS = frozenset({"n_timesteps", "n_envs", "policy", "normalize", "env_kwargs", "noise_type", "noise_std"})
+# smc-train's own run keys: the zoo would pass them to the algorithm, so they live in <algo>.smc.yml.
+SMC_KEYS = RUN_KEYS - ZOO_RUN_KEYS
 
 # Defaults of the run keys (the algorithm's own defaults come from SB3).
 RUN_DEFAULTS: dict[str, Any] = {
@@ -160,20 +179,27 @@ def resolve_config(
     overrides: list[str] | None = None,
     hyperparams_dir: Path = HYPERPARAMS_DIR,
 ) -> dict[str, Any]:
-    """The resolved config of one run: run defaults < ``<algo>.yml`` entry < ``--config`` < ``--set``.
+    """The resolved config of one run: run defaults < ``<algo>.yml`` entry < ``<algo>.smc.yml``
+    entry < ``--config`` < ``--set``.
 
-    The ``<algo>.yml`` entry is the env id's entry, else ``default``. A ``--config`` file is
-    either in the same layout (it then contributes its ``env_id``/``default`` entry) or a flat
-    mapping of hyperparameters.
+    Each shipped file contributes the env id's entry, else its ``default`` entry (the two files
+    hold disjoint keys, so their order does not matter). A ``--config`` file is either in the
+    same layout (it then contributes its ``env_id``/``default`` entry, with keys of both kinds)
+    or a flat mapping of hyperparameters.
     """
     if algo not in ALGOS:
         raise ConfigError(f"unknown algorithm {algo!r}; allowed: {list(ALGOS)}")
-    table = _load_yaml(hyperparams_dir / f"{algo}.yml")
-    base = _entry(table, env_id)
-    if base is None:
-        base = _entry(table, "default") or {}
+    zoo_path = hyperparams_dir / f"{algo}.yml"
+    base = _file_entry(_load_yaml(zoo_path), env_id)
+    _check_layout(base, zoo_path, SMC_KEYS, f"{algo}{SMC_SUFFIX}", "smc-train's own key: rl_zoo3 would pass it "
+                  f"to the {algo.upper()} constructor")
+    smc_path = hyperparams_dir / f"{algo}{SMC_SUFFIX}"
+    own = _file_entry(_load_yaml(smc_path), env_id) if smc_path.is_file() else {}
+    _check_layout(own, smc_path, set(own) - SMC_KEYS, f"{algo}.yml", "not one of smc-train's own keys "
+                  f"{sorted(SMC_KEYS)}")
     cfg: dict[str, Any] = copy.deepcopy(RUN_DEFAULTS)
     _merge(cfg, base)
+    _merge(cfg, own)
     if config_file is not None:
         extra = _load_yaml(Path(config_file))
         layered = _entry(extra, env_id)
@@ -182,6 +208,24 @@ def resolve_config(
         _merge(cfg, extra if layered is None else layered)
     cfg = apply_set(cfg, overrides or [])
     return cfg
+
+
+def _file_entry(table: dict[str, Any], env_id: str) -> dict[str, Any]:
+    """A hyperparameter file's entry for ``env_id``, else its ``default`` entry, else ``{}``."""
+    entry = _entry(table, env_id)
+    if entry is None:
+        entry = _entry(table, "default") or {}
+    if not isinstance(entry, dict):
+        raise ConfigError(f"entry {env_id!r}: must be a mapping of hyperparameters, got {type(entry).__name__}")
+    return entry
+
+
+def _check_layout(entry: dict[str, Any], path: Path, refused: Any, home: str, why: str) -> None:
+    """Refuse the keys of ``entry`` that belong in the other file (``home``)."""
+    bad = sorted(k for k in entry if k in refused)
+    if bad:
+        raise ConfigError(f"{path}: key {bad[0]!r} does not belong in this file ({why}); move it to "
+                          f"{home} (all misplaced keys: {bad})")
 
 
 def _merge(dst: dict[str, Any], src: dict[str, Any]) -> None:

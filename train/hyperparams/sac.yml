@@ -1,4 +1,6 @@
-# SAC hyperparameters keyed by env id (rl-baselines3-zoo layout; see train/config.py).
+# SAC hyperparameters keyed by env id, an rl-baselines3-zoo file (-conf train/hyperparams/sac.yml;
+# see train/config.py): the zoo's run keys and SB3 SAC keywords only; smc-train's own keys are in
+# sac.smc.yml.
 # SAC runs ~85 timesteps/s here (1 torch thread): 30 min ~ 150 k steps; train_freq/gradient_steps
 # below trade sample efficiency for speed.
 
@@ -20,8 +22,7 @@ default:
 smc_gym/CartPoleResidual-v0:
   n_timesteps: !!float 1e5
   n_envs: 1
-  train_scenarios: [cartpole_paper_case1_train, cartpole_paper_case2_train]
-  chatter_coef: 0.02
+  policy: MlpPolicy
   learning_rate: !!float 3e-4
   buffer_size: 300000
   batch_size: 256
@@ -37,8 +38,7 @@ smc_gym/CartPoleResidual-v0:
 smc_gym/CartPole-v0:
   n_timesteps: !!float 1e5
   n_envs: 1
-  train_scenarios: [cartpole_paper_case1_train, cartpole_paper_case2_train]
-  chatter_coef: 0.02
+  policy: MlpPolicy
   learning_rate: !!float 3e-4
   buffer_size: 300000
   batch_size: 256

@@ -1,4 +1,6 @@
-# TD3 hyperparameters keyed by env id (rl-baselines3-zoo layout; see train/config.py).
+# TD3 hyperparameters keyed by env id, an rl-baselines3-zoo file (-conf train/hyperparams/td3.yml;
+# see train/config.py): the zoo's run keys (noise_type/noise_std included: its action noise) and
+# SB3 TD3 keywords only; smc-train's own keys are in td3.smc.yml.
 
 default:
   n_timesteps: !!float 5e4
@@ -19,8 +21,7 @@ default:
 smc_gym/CartPoleResidual-v0:
   n_timesteps: !!float 1e5
   n_envs: 1
-  train_scenarios: [cartpole_paper_case1_train, cartpole_paper_case2_train]
-  chatter_coef: 0.02
+  policy: MlpPolicy
   noise_type: normal
   noise_std: 0.1
   learning_rate: !!float 1e-3
