@@ -2,17 +2,13 @@
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from eval import site_svg as S
+from eval.plot_rules import chattering, styles, use_log
 from eval.site_common import (
-    CHATTER_FACTOR,
     LINE_POINTS,
     _e,
-    base_name,
-    num,
 )
 from eval.site_tables import (
     _split_label,
@@ -24,25 +20,8 @@ from eval.site_traces import (
 
 # -------------------------------------------------------------------------------- plots
 def _style(env: dict) -> dict[str, tuple[str, str]]:
-    """entry -> (colour, dash): one colour per group (base name), in the env's entry order;
-    seed rows of a group get the group's colour and their own dash."""
-    bases: list[str] = []
-    for e in env.get("entries", []):
-        b = base_name(e)
-        if b not in bases:
-            bases.append(b)
-    out = {}
-    seeds_seen: dict[str, int] = {}
-    for e in env.get("entries", []):
-        b = base_name(e)
-        i = bases.index(b)
-        if e == b:
-            out[e] = (S.PALETTE[i % len(S.PALETTE)], S.DASHES[i % len(S.DASHES)])
-        else:
-            k = seeds_seen.get(b, 0)
-            seeds_seen[b] = k + 1
-            out[e] = (S.PALETTE[i % len(S.PALETTE)], S.DASHES[(k + 1) % len(S.DASHES)])
-    return out
+    """entry -> (colour, dash) for the env's entries (:func:`eval.plot_rules.styles`)."""
+    return styles(env.get("entries", []))
 
 
 def _thin(x: np.ndarray, y: np.ndarray, n: int = LINE_POINTS) -> tuple[np.ndarray, np.ndarray]:
@@ -52,28 +31,8 @@ def _thin(x: np.ndarray, y: np.ndarray, n: int = LINE_POINTS) -> tuple[np.ndarra
     return x[idx], y[idx]
 
 
-def _use_log(arrays: list[np.ndarray]) -> bool:
-    a = np.concatenate([np.abs(x[np.isfinite(x)]) for x in arrays]) if arrays else np.zeros(0)
-    a = a[a > 0]
-    if a.size < 10:
-        return False
-    return float(a.max()) / max(float(np.percentile(a, 5)), 1e-300) > 100.0
-
-
-def _chattering(traces: dict[str, Trace], sc: dict) -> set[str]:
-    cis = {}
-    for e, tr in traces.items():
-        ep = next((x for x in sc.get("entries", {}).get(e, {}).get("episodes", []) if x.get("seed") == tr.seed), None)
-        v = num((ep or {}).get("metrics", {}).get("ci"))
-        if v is None and tr.u.size > 1:
-            dt = np.diff(tr.tu)
-            v = float(np.sum(np.abs(np.diff(tr.u, axis=0))) / max(float(np.sum(dt)), 1e-12))
-        if v is not None and math.isfinite(v):
-            cis[e] = v
-    if len(cis) < 2:
-        return set()
-    med = float(np.median(list(cis.values())))
-    return {e for e, v in cis.items() if med > 0 and v >= CHATTER_FACTOR * med}
+_use_log = use_log
+_chattering = chattering
 
 
 def scenario_plots(env: dict, suite: str, scen: str, sc: dict, traces: dict[str, Trace], kinds: dict[str, str],

@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from eval.plot_rules import split_label
 from eval.site_common import (
     KINDS,
     _e,
@@ -21,11 +22,8 @@ from eval.site_common import (
     t975,
 )
 
-
 # ------------------------------------------------------------------------------- tables
-def _split_label(label: str) -> tuple[str, str]:
-    m = re.match(r"^(.*?)\s*\[(.*)\]\s*$", label or "")
-    return (m.group(1), m.group(2)) if m else (label, "")
+_split_label = split_label
 
 
 def _cell(v: float | None, ci: float | None = None, n: int = 0, extra_cls: str = "", title: str = "") -> str:
