@@ -219,12 +219,11 @@ def test_refuses_next_step_and_disabled():
 def test_native_smc_gym_vector_env():
     import smc_gym  # noqa: F401  (registers the ids)
 
-    venv = gym.make_vec("smc_gym/CartPole-v0", num_envs=4, vectorization_mode="vector_entry_point")
-    if venv.metadata.get("autoreset_mode") != SAME:
-        with pytest.raises(ValueError, match="SAME_STEP"):
-            SB3VecEnv(venv)
-        return
-    # once the native envs implement SAME_STEP: the adapter runs on them
+    default = gym.make_vec("smc_gym/CartPole-v0", num_envs=4, vectorization_mode="vector_entry_point")
+    with pytest.raises(ValueError, match="SAME_STEP"):  # NEXT_STEP, the default, is refused
+        SB3VecEnv(default)
+    venv = gym.make_vec("smc_gym/CartPole-v0", num_envs=4, vectorization_mode="vector_entry_point",
+                        autoreset_mode=SAME)
     env = SB3VecEnv(venv)
     obs = env.reset()
     assert obs.shape == (4, *venv.single_observation_space.shape)

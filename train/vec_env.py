@@ -100,7 +100,9 @@ _SAME_STEP_HINT = (
     "AsyncVectorEnv(..., autoreset_mode=AutoresetMode.SAME_STEP), or "
     "gym.make_vec(id, num_envs, vectorization_mode='sync', "
     "vector_kwargs={'autoreset_mode': AutoresetMode.SAME_STEP}); a native vector env "
-    "(vectorization_mode='vector_entry_point') must implement SAME_STEP itself"
+    "(vectorization_mode='vector_entry_point') must implement SAME_STEP itself: smc_gym's do, with "
+    "gym.make_vec(id, num_envs, vectorization_mode='vector_entry_point', "
+    "autoreset_mode=AutoresetMode.SAME_STEP)"
 )
 
 

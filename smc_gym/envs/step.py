@@ -149,11 +149,45 @@ class EpisodeStep:
 
 
 class BatchStep:
-    """The protocol's control flow for a batch of N envs (``ARRAY``), written once.
+    """The protocol's control flow for a batch of N envs (``ARRAY``), written once, with
+    Gymnasium 1.x's three autoreset modes (``self.autoreset_mode``, an
+    :class:`gymnasium.vector.AutoresetMode`, also ``self.metadata["autoreset_mode"]``).
 
     Used by :class:`~smc_gym.envs.vector.SMCVectorEnv` and
-    :class:`~smc_gym.envs.usv_vector.USVFormationVectorEnv`. Gymnasium's ``NEXT_STEP``
-    autoreset: the envs that ended at the previous call (``_done``) are reset by this one.
+    :class:`~smc_gym.envs.usv_vector.USVFormationVectorEnv`; ``_done`` (N,) marks the envs
+    whose episode ended at the previous call.
+
+    * ``NEXT_STEP`` (the default): the envs that ended at the previous call are reset by this
+      one; their action is ignored and they return their first observation, reward 0,
+      terminated = truncated = False.
+    * ``SAME_STEP``: an env whose episode ends at this call is reset inside it (its own
+      random stream continues, as a single env's ``reset()`` without a seed). Reward,
+      terminated and truncated are those of the ending step; the returned observation row
+      and the top-level info entries of that env are already the new episode's reset ones;
+      ``info["final_obs"]`` (object array (N,), None where no episode ended, mask
+      ``info["_final_obs"]``) holds the last observation and ``info["final_info"]`` (the
+      step's infos in Gymnasium's vector layout, every key masked to the ended envs, mask
+      ``info["_final_info"]``) the last info, as Gymnasium's ``SyncVectorEnv`` builds them.
+    * ``DISABLED``: no autoreset. An env whose episode ended is *frozen*: at every further
+      call its action is validated (shape, finiteness) but ignored, nothing of it changes
+      (state, time, step counter, measurement-noise draws, sensor states), and it returns its
+      last observation (the one of its ending step), reward 0.0 and its terminated/truncated
+      flags as they were at its ending step; its info rows describe the frozen state (same
+      ``"t"`` and ``"state"``), with ``"control"`` 0 (nothing applied) and ``"diverged"``
+      False. It stays so until ``reset(options={"reset_mask": mask})`` resets it. A caller
+      running several control steps per decision (the batched residual wrapper) can thus
+      step the whole batch until every env ended, reading each env's outcome at the call it
+      ended (``terminated | truncated`` first true) and ignoring the frozen rows after it.
+
+    ``reset(seed=..., options={"reset_mask": mask})`` (every mode; ``mask`` a bool array
+    (N,) with a True entry) resets exactly the masked envs, as Gymnasium's ``SyncVectorEnv``:
+    ``seed=None`` continues each masked env's own stream, an int ``s`` seeds masked env i
+    with ``s + i``, a list seeds masked env i with ``seed[i]`` (None: continue); the other
+    envs are untouched (and, in ``NEXT_STEP``, a masked env that had ended is not reset
+    again at the next call). It returns the full observation batch (the other rows as last
+    returned) and the reset infos (values for the masked rows, Gymnasium's masks where the
+    env's infos use masks).
+
     Hooks:
 
     * ``_check(actions) -> a``: validated, clipped (N, m) actions;
@@ -163,12 +197,36 @@ class BatchStep:
     * ``_more_checks(x_new, extra, non_finite, beyond) -> (non_finite, beyond)``: checks
       beyond :func:`divergence` of the state (e.g. a measured acceleration);
     * ``_commit(live, bad, x_new, extra)``: take the new state of the envs that did not
-      diverge;
+      diverge; the envs in ``self._frozen`` (DISABLED, or None) keep everything;
     * ``_outputs() -> (obs, reward, task_done, bad_outputs or None)``;
-    * ``_step_infos(resetting, diverged, beyond, extra)``;
+    * ``_step_infos(idle, diverged, beyond, extra)``: ``idle`` the envs that did not step
+      (resetting or frozen);
+    * ``_reset_masked(mask) -> (obs, infos)``: new episodes for the masked envs from their
+      generators ``_rngs[i]`` as they are, the others untouched; clears ``_done[mask]`` and
+      sets ``_last_obs``;
 
     and the state ``_rngs``, ``_done``, ``_k``, ``_bounds``, ``max_steps``, ``_last_obs``.
     """
+
+    #: the class default; an instance sets its own with :meth:`_set_autoreset_mode`
+    autoreset_mode = gym.vector.AutoresetMode.NEXT_STEP
+    _frozen = None  # the envs frozen at this call (DISABLED), or None
+    _ended = None  # DISABLED: (terminated, truncated) handed out at the last call
+
+    def _set_autoreset_mode(self, mode) -> None:
+        """Take ``mode`` (an ``AutoresetMode`` or its value ``"NextStep"``, ``"SameStep"``,
+        ``"Disabled"``) and give the instance its own metadata dict holding it."""
+        modes = gym.vector.AutoresetMode
+        if not isinstance(mode, modes):
+            try:
+                mode = modes(mode)
+            except (ValueError, TypeError):
+                raise ValueError(
+                    f"{self.env_id}: autoreset_mode must be a gymnasium.vector.AutoresetMode or one of "
+                    f"{[m.value for m in modes]}, got {mode!r}"
+                ) from None
+        self.autoreset_mode = mode
+        self.metadata = {**type(self).metadata, "autoreset_mode": mode}  # never the shared class dict
 
     def _more_checks(self, x_new, extra, non_finite, beyond):
         return non_finite, beyond
@@ -177,8 +235,20 @@ class BatchStep:
         if not self._rngs:
             raise gym.error.ResetNeeded(f"{self.env_id}: call reset() before step()")
         a = self._check(actions)
-        resetting = self._done.copy()
-        live = ~resetting
+        mode = self.autoreset_mode
+        if mode is gym.vector.AutoresetMode.NEXT_STEP:
+            resetting = self._done.copy()
+            live = ~resetting
+            idle = resetting
+            frozen = None
+        else:
+            # SAME_STEP: no env is done here (each was reset in the call it ended);
+            # DISABLED: the ended envs stay frozen until a masked reset
+            resetting = np.zeros_like(self._done)
+            idle = self._done.copy()
+            live = ~idle
+            frozen = idle if idle.any() else None
+        self._frozen = frozen
         x_new, extra = self._advance(a, resetting)
         non_finite, beyond = self._more_checks(x_new, extra, *divergence(x_new, self._bounds, ARRAY))
         bad = non_finite | beyond
@@ -188,6 +258,136 @@ class BatchStep:
             bad = bad | bad_outputs
         obs, reward, terminated, truncated, diverged = batch_outcome(
             live, bad, obs, self._last_obs, reward, task_done, self._k, self.max_steps)
+        if frozen is not None:  # (reward 0 already: a frozen env is not live)
+            obs = np.where(frozen[:, None], self._last_obs, obs)
+            terminated = terminated | (frozen & self._ended[0])
+            truncated = truncated | (frozen & self._ended[1])
+        if mode is gym.vector.AutoresetMode.DISABLED:
+            self._ended = (terminated.copy(), truncated.copy())
         self._last_obs = obs.copy()
         self._done = terminated | truncated
-        return obs, reward, terminated, truncated, self._step_infos(resetting, diverged, beyond, extra)
+        infos = self._step_infos(idle, diverged, beyond, extra)
+        if mode is gym.vector.AutoresetMode.SAME_STEP and self._done.any():
+            obs, infos = self._reset_ended(obs, infos)
+        return obs, reward, terminated, truncated, infos
+
+    def _reset_ended(self, obs, infos):
+        """SAME_STEP: reset the envs that ended at this call; return the observations and the
+        infos with their reset rows, ``final_obs`` and ``final_info`` (Gymnasium's layout)."""
+        ended = self._done.copy()
+        final_obs = np.full(self.num_envs, None, dtype=object)
+        for i in np.flatnonzero(ended):  # only the envs that ended
+            final_obs[i] = obs[i].copy()
+        final_info = self._masked_infos(infos, ended)
+        obs, reset_infos = self._reset_masked(ended)
+        infos = self._merge_infos(infos, reset_infos, ended)
+        infos.update(final_obs=final_obs, _final_obs=ended, final_info=final_info, _final_info=ended.copy())
+        return obs, infos
+
+    def _masked_reset(self, seed, options):
+        """``reset(seed, options={"reset_mask": mask})`` (see the class docstring), or None
+        when ``options`` has no ``"reset_mask"``."""
+        mask = None if options is None else options.get("reset_mask")
+        if mask is None:
+            return None
+        N = self.num_envs
+        if not self._rngs:
+            raise gym.error.ResetNeeded(f"{self.env_id}: reset() all envs once before a masked reset")
+        mask = np.asarray(mask)
+        if mask.shape != (N,) or mask.dtype != np.bool_ or not mask.any():
+            raise ValueError(
+                f"{self.env_id}: options['reset_mask'] must be a bool array of shape ({N},) with a True entry, "
+                f"got {mask!r}"
+            )
+        seeds = self._seed_list(seed)
+        for i in np.flatnonzero(mask):
+            if seeds[i] is not None:
+                self._rngs[i] = gym.utils.seeding.np_random(seeds[i])[0]
+        return self._reset_masked(mask.copy())
+
+    def _seed_list(self, seed) -> list:
+        """One seed (or None) per env, Gymnasium's rule: an int ``s`` gives env i ``s + i``."""
+        N = self.num_envs
+        if seed is None:
+            return [None] * N
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            return [int(seed) + i for i in range(N)]
+        seeds = list(seed)
+        if len(seeds) != N:
+            raise ValueError(f"{self.env_id}: need {N} seeds, got {len(seeds)}")
+        return seeds
+
+    def _seed_streams(self, seed) -> None:
+        """The envs' generators at a full reset: a seed starts a new stream, None continues
+        the env's own one (a fresh random one before the first reset), as a single env."""
+        old = self._rngs if len(self._rngs) == self.num_envs else []
+        self._rngs = [
+            gym.utils.seeding.np_random(s)[0] if s is not None or not old else old[i]
+            for i, s in enumerate(self._seed_list(seed))
+        ]
+
+    # ---------------------------------------------- vector infos (Gymnasium's layout)
+    @staticmethod
+    def _mask(info: dict, key, n: int) -> np.ndarray:
+        """The rows of ``info`` that hold ``key``: its ``"_key"`` mask, all (no mask) or none."""
+        if key not in info:
+            return np.zeros(n, dtype=bool)
+        m = info.get(f"_{key}")
+        return np.ones(n, dtype=bool) if m is None else np.asarray(m, dtype=bool)
+
+    @staticmethod
+    def _is_mask(info: dict, key) -> bool:
+        return isinstance(key, str) and key.startswith("_") and key[1:] in info
+
+    @staticmethod
+    def _only(value, rows: np.ndarray):
+        """``value`` (leading axis N) with the rows outside ``rows`` blank (0, None for objects)."""
+        if not isinstance(value, np.ndarray) or value.shape[:1] != rows.shape:
+            return value
+        out = np.full(value.shape, None, dtype=object) if value.dtype == object else np.zeros_like(value)
+        out[rows] = value[rows]
+        return out
+
+    @classmethod
+    def _masked_infos(cls, info: dict, rows: np.ndarray) -> dict:
+        """``info`` restricted to ``rows``: every key masked (``"_key"``), nested dicts too;
+        keys no row holds are left out (Gymnasium's ``final_info``)."""
+        out: dict = {}
+        for key, value in info.items():
+            if cls._is_mask(info, key):
+                continue
+            m = rows & cls._mask(info, key, rows.shape[0])
+            if not m.any():
+                continue
+            out[key] = cls._masked_infos(value, m) if isinstance(value, dict) else cls._only(value, m)
+            out[f"_{key}"] = m
+        return out
+
+    @classmethod
+    def _merge_infos(cls, a: dict, b: dict, rows: np.ndarray) -> dict:
+        """Vector infos with the rows ``rows`` of ``b`` and the other rows of ``a``; a key is
+        masked where its rows come from an info without it, unmasked keys stay unmasked."""
+        out: dict = {}
+        n = rows.shape[0]
+        for key in [*a, *(k for k in b if k not in a)]:
+            if cls._is_mask(a, key) or cls._is_mask(b, key):
+                continue
+            m = np.where(rows, cls._mask(b, key, n), cls._mask(a, key, n))
+            if not m.any():
+                continue
+            va, vb = a.get(key), b.get(key)
+            if isinstance(va, dict) or isinstance(vb, dict):
+                value = cls._merge_infos(va or {}, vb or {}, rows)
+            elif key not in b:
+                value = cls._only(va, m)
+            elif key not in a:
+                value = cls._only(vb, m)
+            else:
+                va, vb = np.asarray(va), np.asarray(vb)
+                value = np.where(rows.reshape((n,) + (1,) * (va.ndim - 1)), vb, va)
+                if not m.all():
+                    value = cls._only(value, m)
+            out[key] = value
+            if f"_{key}" in a or f"_{key}" in b or not m.all():
+                out[f"_{key}"] = m
+        return out

@@ -18,9 +18,12 @@ Randomness per env, as in the single env: env i is seeded with ``seed + i`` and 
 every (auto)reset from its own generator, the scenario's initial state, the leader, then the
 disturbance scale when ``disturbance_scale="random"``.
 
-Autoreset: Gymnasium's ``NEXT_STEP`` mode (as :class:`smc_gym.envs.vector.SMCVectorEnv`).
-When env i ends at step t, the call at step t + 1 ignores its action, resets it and returns
-its first observation with reward 0 and terminated = truncated = False. A batched policy
+Autoreset: ``autoreset_mode=`` (``"NextStep"`` by default, ``"SameStep"``, ``"Disabled"`` or
+the :class:`gymnasium.vector.AutoresetMode`), as :class:`smc_gym.envs.vector.SMCVectorEnv`;
+the modes' semantics (``SAME_STEP``'s ``final_obs`` / ``final_info``, ``DISABLED``'s frozen
+envs) are :class:`smc_gym.envs.step.BatchStep`'s. In ``NEXT_STEP``, when env i ends at step
+t, the call at step t + 1 ignores its action, resets it and returns its first observation
+with reward 0 and terminated = truncated = False. A batched policy
 (``agents.make_policy("usv/asofntsmc", venv)``) should ``reset(indices)`` those envs before
 acting on that observation (:func:`smc_gym.rollout.run_batched` does it).
 ``reset(options={"reset_mask": mask})`` resets only the masked envs (Gymnasium 1.x).
@@ -39,9 +42,7 @@ from __future__ import annotations
 
 from typing import Any
 
-import gymnasium as gym
 import numpy as np
-from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
@@ -70,7 +71,8 @@ class USVFormationVectorEnv(BatchStep, VectorEnv):
     #: False always passes the (N,) time array (same values; for benchmarks and debugging)
     share_time: bool = True
 
-    def __init__(self, num_envs: int = 1, scenario: Any = None, **kwargs: Any) -> None:
+    def __init__(self, num_envs: int = 1, scenario: Any = None, autoreset_mode: Any = AutoresetMode.NEXT_STEP,
+                 **kwargs: Any) -> None:
         if isinstance(num_envs, bool) or int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         kwargs.pop("render_mode", None)
@@ -79,6 +81,7 @@ class USVFormationVectorEnv(BatchStep, VectorEnv):
         par = self.proto.par
         self.par = par
         self.env_id = self.proto.env_id + f" (vector, N={N})"
+        self._set_autoreset_mode(autoreset_mode)
         self.dt, self.max_steps, self.substeps = par.dt, par.max_steps, par.substeps
         self.duration, self.scenario, self.cfg = par.duration, par.scenario, par.cfg
         self.agents = list(self.proto.agents)
@@ -125,50 +128,34 @@ class USVFormationVectorEnv(BatchStep, VectorEnv):
                 set_index(self._lead_b, i, leader)
 
     def reset(self, *, seed: int | list | None = None, options: dict | None = None):
+        """Reset every env (an int ``s`` seeds env i with ``s + i``, a list one seed per env,
+        None continues each env's own stream), or only the envs of ``options["reset_mask"]``
+        (see :class:`~smc_gym.envs.step.BatchStep`)."""
+        masked = self._masked_reset(seed, options)
+        if masked is not None:
+            return masked
         N, n = self.num_envs, self.n_followers
         if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             super().reset(seed=int(seed))
-            seeds = [int(seed) + i for i in range(N)]
-        elif seed is None:
-            seeds = [None] * N
-        else:
-            seeds = list(seed)
-            if len(seeds) != N:
-                raise ValueError(f"{self.env_id}: need {N} seeds, got {len(seeds)}")
-        mask = None if options is None else options.get("reset_mask")
-        if mask is not None:
-            if not self._rngs:
-                raise gym.error.ResetNeeded(f"{self.env_id}: reset() all envs once before a masked reset")
-            mask = np.asarray(mask)
-            if mask.shape != (N,) or mask.dtype != np.bool_ or not mask.any():
-                raise ValueError(
-                    f"{self.env_id}: options['reset_mask'] must be a bool array of shape ({N},) with a True entry, "
-                    f"got {mask!r}"
-                )
-            idx = np.flatnonzero(mask)
-            for i in idx:
-                if seeds[i] is not None:
-                    self._rngs[i] = seeding.np_random(seeds[i])[0]
-        else:
-            mask = np.ones(N, dtype=bool)
-            idx = np.arange(N)
-            # as a single env: a seed starts a new stream, None continues the env's own one
-            old = self._rngs
-            self._rngs = [
-                seeding.np_random(s)[0] if s is not None or not old else old[i] for i, s in enumerate(seeds)
-            ]
-            self._x = np.zeros((6, n, N))
-            self._u = np.zeros((3, n, N))
-            self._acc = np.zeros((3, n, N))
-            self._k = np.zeros(N, dtype=np.int64)
-            self._t = np.zeros(N)
-            self._done = np.zeros(N, dtype=bool)
-            self._leaders = [None] * N
-            self._lead_b = None
-            self._lead = None
-            self._last_obs = np.zeros((N, n * self.n_obs))
+        self._seed_streams(seed)
+        self._x = np.zeros((6, n, N))
+        self._u = np.zeros((3, n, N))
+        self._acc = np.zeros((3, n, N))
+        self._k = np.zeros(N, dtype=np.int64)
+        self._t = np.zeros(N)
+        self._done = np.zeros(N, dtype=bool)
+        self._leaders = [None] * N
+        self._lead_b = None
+        self._lead = None
+        self._last_obs = np.zeros((N, n * self.n_obs))
+        return self._reset_masked(np.ones(N, dtype=bool))
+
+    def _reset_masked(self, mask: np.ndarray):
+        """New episodes for the envs in ``mask`` (their streams as they are); the others keep
+        everything. Returns the observations (the others' rows as last returned) and the infos."""
+        N = self.num_envs
         x = self._x.copy()
-        self._draw(idx, x)
+        self._draw(np.flatnonzero(mask), x)
         if self._lead_b is None:
             self._lead_b = stack(self._leaders)
         u = np.where(mask[None, None], 0.0, self._u)
@@ -210,12 +197,17 @@ class USVFormationVectorEnv(BatchStep, VectorEnv):
 
     def _commit(self, live, bad, x, extra) -> None:
         u, k, t, acc = extra
-        self._commit_masked(~(bad & live), x, u, acc, k, t)
+        ok, frozen = ~(bad & live), self._frozen
+        if frozen is not None:  # DISABLED: the ended envs keep state, time and step counter
+            ok = ok & ~frozen
+            u = np.where(frozen, 0.0, u)  # nothing applied
+            k, t = np.where(frozen, self._k, k), np.where(frozen, self._t, t)
+        self._commit_masked(ok, x, u, acc, k, t)
 
     def _outputs(self):
         return self._observe(), self._rewards(), False, None
 
-    def _step_infos(self, resetting, diverged, beyond, extra) -> dict:
+    def _step_infos(self, idle, diverged, beyond, extra) -> dict:
         N = self.num_envs
         reason = None
         if diverged.any():  # the single env's order of checks: non-finite state, bounds, acceleration

@@ -10,10 +10,19 @@ as in the single env (resets run the plant's scalar hooks), so vector env i with
 check, termination/truncation and the masks of diverged and autoresetting envs are the step
 protocol's (:func:`smc_gym.envs.step.divergence`, :func:`~smc_gym.envs.step.batch_outcome`).
 
-Autoreset: Gymnasium's ``NEXT_STEP`` mode. When env i ends at step t, the call at step t + 1
-ignores its action, resets it and returns its first observation with reward 0 and
-terminated = truncated = False. A batched policy should then ``reset(indices)`` for those
-envs before acting on that observation (see :func:`smc_gym.rollout.run_batched`).
+Autoreset: ``autoreset_mode=`` (a :class:`gymnasium.vector.AutoresetMode` or its value
+``"NextStep"``, ``"SameStep"``, ``"Disabled"``), given to the entry point:
+``gym.make_vec(id, num_envs=N, vectorization_mode="vector_entry_point",
+autoreset_mode=AutoresetMode.SAME_STEP)`` (Gymnasium refuses ``vector_kwargs`` for a vector
+entry point); ``metadata["autoreset_mode"]`` is the instance's mode. The modes' exact
+semantics, the frozen envs of ``DISABLED`` and ``reset(options={"reset_mask": mask})`` are
+:class:`smc_gym.envs.step.BatchStep`'s. The default, ``NEXT_STEP``: when env i ends at step
+t, the call at step t + 1 ignores its action, resets it and returns its first observation
+with reward 0 and terminated = truncated = False. A batched policy should then
+``reset(indices)`` for those envs before acting on that observation (see
+:func:`smc_gym.rollout.run_batched`). ``SAME_STEP`` is what SB3 needs
+(``train.vec_env.SB3VecEnv``): env i equals a single env reset (without a seed) on the step
+it ended, transition for transition.
 """
 
 from __future__ import annotations
@@ -21,7 +30,6 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
@@ -40,8 +48,10 @@ class SMCVectorEnv(BatchStep, VectorEnv):
     #: hand the hooks one float time while every env is at the same step (see _batch_time);
     #: False always passes per-env time arrays (same values; for benchmarks and debugging)
     share_time: bool = True
+    _stalled: np.ndarray | None = None  # (N,) the envs whose episode ended by divergence, or None
 
-    def __init__(self, env_cls: type[SMCEnv], num_envs: int, **kwargs: Any) -> None:
+    def __init__(self, env_cls: type[SMCEnv], num_envs: int, autoreset_mode: Any = AutoresetMode.NEXT_STEP,
+                 **kwargs: Any) -> None:
         if int(num_envs) != num_envs or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         kwargs.pop("render_mode", None)
@@ -49,6 +59,7 @@ class SMCVectorEnv(BatchStep, VectorEnv):
         self.proto: SMCEnv = env_cls(**kwargs)  # configuration and hooks; never stepped
         p = self.proto
         self.env_id = p.env_id + f" (vector, N={self.num_envs})"
+        self._set_autoreset_mode(autoreset_mode)
         self.dt, self.max_steps, self.substeps = p.dt, p.max_steps, p.substeps
         self.scenario, self.cfg = p.scenario, p.cfg
         self.single_observation_space = p.observation_space
@@ -89,6 +100,8 @@ class SMCVectorEnv(BatchStep, VectorEnv):
         self._refs[i] = ref
         self._eps[i] = ep
         self._last_obs_valid[i] = False
+        if self._stalled is not None:
+            self._stalled[i] = False
 
     def _restack(self, idx) -> None:
         if self._ref_b is None:
@@ -133,20 +146,15 @@ class SMCVectorEnv(BatchStep, VectorEnv):
         return list(out)
 
     def reset(self, *, seed: int | list[int] | None = None, options: dict | None = None):
-        super().reset(seed=seed)
+        """Reset every env (``seed``: None continues each env's own stream once seeded, an
+        int ``s`` seeds env i with ``s + i``, a list one seed per env), or only the envs of
+        ``options["reset_mask"]`` (see :class:`~smc_gym.envs.step.BatchStep`)."""
+        masked = self._masked_reset(seed, options)
+        if masked is not None:
+            return masked
+        super().reset(seed=int(seed) if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool) else None)
         N = self.num_envs
-        if seed is None and len(self._rngs) == N:
-            seeds = None  # continue each env's own stream (as a single env and SyncVectorEnv do)
-        elif seed is None:
-            seeds = [None] * N
-        elif isinstance(seed, (int, np.integer)):
-            seeds = [int(seed) + i for i in range(N)]
-        else:
-            seeds = list(seed)
-            if len(seeds) != N:
-                raise ValueError(f"{self.env_id}: need {N} seeds, got {len(seeds)}")
-        if seeds is not None:
-            self._rngs = [seeding.np_random(s)[0] for s in seeds]
+        self._seed_streams(seed)  # None continues each env's own stream (as a single env and SyncVectorEnv do)
         self._k = np.zeros(N, dtype=np.int64)
         self._t = np.zeros(N)
         self._done = np.zeros(N, dtype=bool)
@@ -155,6 +163,7 @@ class SMCVectorEnv(BatchStep, VectorEnv):
         self._noise_buf = np.zeros((N, NOISE_BLOCK, max(d, 1)))
         self._noise_idx = np.zeros(N, dtype=np.int64)
         self._started = False
+        self._stalled = None
         for i in range(N):
             self._reset_one(i, self._rngs[i])
             self._started = True
@@ -164,6 +173,21 @@ class SMCVectorEnv(BatchStep, VectorEnv):
         obs = self._obs()
         self._last_obs = obs.copy()
         return obs, self._infos(np.zeros((self.proto._m, N)))
+
+    def _reset_masked(self, mask: np.ndarray):
+        """New episodes for the envs in ``mask`` (their streams as they are); the others keep
+        everything. Returns the observations (the others' rows as last returned) and the infos."""
+        idx = np.flatnonzero(mask)
+        for i in idx:
+            self._reset_one(int(i), self._rngs[i])
+        self._t[idx] = 0.0
+        self._restack(idx)
+        self._done[idx] = False
+        t = self._batch_time()
+        self._ref = self._ref_b(t, ARRAY)
+        obs = np.where(mask[:, None], self._obs(t), self._last_obs)
+        self._last_obs = obs.copy()
+        return obs, self._infos(self._u.copy(), t)  # (control 0 in the reset rows)
 
     # --------------------------------------------------------------------------- step
     # ------------------------------------------------ the step protocol's plant parts
@@ -204,6 +228,9 @@ class SMCVectorEnv(BatchStep, VectorEnv):
         u, u_arr, aux = extra
         ok = live & ~bad
         every = bool(ok.all())  # the common case: commit whole arrays, no masked copies
+        if not every and (live & bad).any():
+            # diverged: the state and clock stay the last finite ones until the env is reset
+            self._stalled = live & bad if self._stalled is None else self._stalled | (live & bad)
         # commit the live, finite envs
         if every:
             self._x = x_new
@@ -234,11 +261,15 @@ class SMCVectorEnv(BatchStep, VectorEnv):
         term_task = np.broadcast_to(np.asarray(p._termination(list(self._x), self._ref, ARRAY), dtype=bool), (N,))
         return obs, reward, term_task, ~(np.isfinite(obs).all(axis=1) & np.isfinite(reward))
 
-    def _step_infos(self, resetting, diverged, beyond, extra) -> dict:
+    def _step_infos(self, idle, diverged, beyond, extra) -> dict:
         ctrl = extra[1].copy()
-        ctrl[:, resetting] = 0.0
+        ctrl[:, idle] = 0.0  # nothing applied to resetting / frozen envs
         infos = self._infos(ctrl, self._t1)
         infos["diverged"] = diverged
+        if self._stalled is not None and self._stalled.any():
+            # the time of the diverged step, as the single env's info says (its state stays
+            # the last finite one); a frozen env (DISABLED) keeps saying it
+            infos["t"] = np.where(self._stalled, (self._k + 1) * self.dt, infos["t"])
         return infos
 
     # ------------------------------------------------------------------------ helpers
