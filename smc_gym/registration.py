@@ -1,11 +1,16 @@
 """Versioned, lazy registration of every env id (nothing is imported until an id is made).
 
 ``max_episode_steps=None``: each env truncates at its scenario's duration, which differs
-between scenarios. The residual ids' entry point is the string :data:`RESIDUAL_ENTRY_POINT`
-(``agents.residual_envs:make_residual_env``), which Gymnasium imports only when such an id is
-made: that function builds the base policy from its registry name and wraps the plain env in
-:class:`smc_gym.wrappers.ResidualSMC`. smc_gym itself never imports agents; the default base
-policy below is a name (data), resolved by agents.
+between scenarios. The residual ids' entry points are the strings :data:`RESIDUAL_ENTRY_POINT`
+(``agents.residual_envs:make_residual_env``) and :data:`RESIDUAL_VECTOR_ENTRY_POINT`
+(``agents.residual_envs:make_residual_vec_env``, for ``gym.make_vec(...,
+vectorization_mode="vector_entry_point")``), which Gymnasium imports only when such an id is
+made: they build the base policy from its registry name and wrap the plain env in
+:class:`smc_gym.wrappers.ResidualSMC` (the batch in :class:`smc_gym.wrappers.ResidualVectorSMC`).
+The registered kwargs (``env_id``, ``base``, ``scale``, ``agent_period``) reach both: ``gym.make``
+and ``gym.make_vec`` pass a spec's kwargs, updated by the caller's, to its entry point.
+smc_gym itself never imports agents; the default base policy below is a name (data), resolved
+by agents.
 """
 
 from __future__ import annotations
@@ -20,8 +25,9 @@ ENVS: dict[str, tuple[str, str | None]] = {
     "smc_gym/USVFormation-v0": ("smc_gym.envs.usv_single:USVFormationGymEnv", "smc_gym.envs.usv_vector:USVFormationVectorEnv"),
 }
 
-# the residual ids' entry point: in agents, which builds the base controller
+# the residual ids' entry points: in agents, which builds the base controller
 RESIDUAL_ENTRY_POINT = "agents.residual_envs:make_residual_env"
+RESIDUAL_VECTOR_ENTRY_POINT = "agents.residual_envs:make_residual_vec_env"
 
 # residual id -> (base env id, default base policy, scale per action entry, agent_period)
 RESIDUAL_ENVS: dict[str, tuple[str, str, tuple[float, ...], int]] = {
@@ -46,6 +52,11 @@ def register_all() -> None:
         gym.register(
             id=env_id,
             entry_point=RESIDUAL_ENTRY_POINT,
+            vector_entry_point=RESIDUAL_VECTOR_ENTRY_POINT,
             max_episode_steps=None,
+            # gym.make returns the residual env itself, so help(env) is its card (the plain env
+            # inside is already checked and order-enforced by its own gym.make)
+            order_enforce=False,
+            disable_env_checker=True,
             kwargs={"env_id": base_id, "base": base, "scale": scale, "agent_period": period},
         )
