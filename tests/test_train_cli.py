@@ -56,7 +56,7 @@ def test_cli_every_field_documented_and_parsed():
         assert docs.get(name), name
         assert "--" + name.replace("_", "-") in helptext
     a = cli.parse_args(["--env", RID, "--algo", "sac", "--timesteps", "100", "--set", "a=1", "--set", "b=2", "--n-envs", "3"])
-    assert (a.algo, a.timesteps, a.set, a.n_envs, a.vec) == ("sac", 100, ["a=1", "b=2"], 3, "dummy")
+    assert (a.algo, a.timesteps, a.set, a.n_envs, a.vec) == ("sac", 100, ["a=1", "b=2"], 3, None)
     assert cli.parse_args(["--resume", "somewhere"]).resume == "somewhere"
     with pytest.raises(SystemExit):
         cli.parse_args([])

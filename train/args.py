@@ -49,13 +49,18 @@ class TrainArgs:
     out: str | None = None
     """Run folder; default ``runs/<env>-<algo>-s<seed>-<time>``."""
     n_envs: int | None = None
-    """Parallel training envs; default: ``n_envs`` of the config."""
-    vec: str = "dummy"
-    """Vector env: dummy (in-process; measured faster on this 2-core machine) or subproc."""
+    """Training envs (with --vec native: the batch size; for usv_formation_v0 the number of formations);
+    default: ``n_envs`` of the config."""
+    vec: str | None = None
+    """Vector env: native (one batched env of n_envs envs, train.native), dummy (SB3's DummyVecEnv of single
+    envs, in-process) or subproc (one process per env); default: native for smc_gym ids and usv_formation_v0
+    from 16 envs per training-mixture member (where it is measured faster), else dummy."""
     eval_freq: int = 50_000
     """Evaluate every this many timesteps on the fixed evaluation seeds (0: only at the end)."""
     checkpoint_freq: int = 50_000
     """Checkpoint every this many timesteps (0: only at the end / on signal)."""
+    keep_checkpoints: int = 2
+    """Checkpoints kept: the newest N (0: every one, for learning curves)."""
     resume: str | None = None
     """Continue this run folder from its last checkpoint until its requested total (no other flag needed;
     ``--timesteps`` with it sets a new total, recorded in the run)."""
@@ -79,7 +84,7 @@ def build_parser() -> argparse.ArgumentParser:
         elif f.name == "algo":
             p.add_argument(flag, choices=("ppo", "sac", "td3"), default=f.default, help=h)
         elif f.name == "vec":
-            p.add_argument(flag, choices=("dummy", "subproc"), default=f.default, help=h)
+            p.add_argument(flag, choices=("native", "dummy", "subproc"), default=f.default, help=h)
         else:
             typ = int if f.type in ("int", "int | None") else str
             p.add_argument(flag, type=typ, default=f.default, help=h)

@@ -110,3 +110,125 @@ def make_eval_callback(run_dir: Path, evaluator: Evaluator, every: int, stopper:
 
     return _Eval()
 
+
+
+class ProgressDisplay:
+    """The progress bar of ``smc-train`` (tqdm, on stderr), shown from the start of a segment.
+
+    Its total is the run's requested total timesteps (agent steps); the count shown never
+    exceeds it (PPO collects whole rollouts of ``n_steps * n_envs`` steps, so ``learn`` may end
+    a little past the total: the bar then reads total/total). Before ``learn`` it names the
+    phase being run (``phase("warm start")``); during ``learn`` it shows the training
+    throughput (``fps``: see :class:`LearnClock`). ``enabled=False`` shows nothing."""
+
+    def __init__(self, total: int, initial: int, enabled: bool = True) -> None:
+        self.total = int(total)
+        self.shown = min(int(initial), self.total)
+        self.bar = None
+        if enabled:
+            from tqdm import tqdm
+
+            self.bar = tqdm(total=self.total, initial=self.shown, unit="step", dynamic_ncols=True,
+                            desc="smc-train",
+                            bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} [{elapsed}<{remaining}{postfix}]")
+
+    def phase(self, name: str) -> None:
+        if self.bar is not None:
+            self.bar.set_description(f"smc-train: {name}")
+            self.bar.refresh()
+
+    def update(self, num_timesteps: int, fps: float | None = None) -> None:
+        n = min(int(num_timesteps), self.total)
+        if self.bar is not None:
+            if n > self.shown:
+                self.bar.update(n - self.shown)
+            if fps is not None:
+                self.bar.set_postfix_str(f"{fps:,.0f} fps", refresh=False)
+        self.shown = max(self.shown, n)
+
+    def close(self) -> None:
+        if self.bar is not None:
+            self.bar.close()
+            self.bar = None
+
+
+class LearnClock:
+    """The training throughput of a segment: ``fps`` = agent steps taken by ``learn`` / the
+    seconds of ``learn`` spent outside the periodic evaluations (rollouts, updates,
+    checkpoints and callbacks count; the warm start, model build and final evaluation are not
+    part of ``learn``). ``timed(evaluator)`` wraps an evaluator so that its seconds are kept
+    apart."""
+
+    def __init__(self) -> None:
+        self.t_start: float | None = None
+        self.t_stop: float | None = None
+        self.steps_start = 0
+        self.eval_s = 0.0
+
+    def start(self, num_timesteps: int) -> None:
+        import time
+
+        self.t_start, self.t_stop, self.steps_start = time.perf_counter(), None, int(num_timesteps)
+
+    def stop(self) -> None:
+        """``learn`` returned: :meth:`seconds` stays what it is now."""
+        import time
+
+        if self.t_start is not None and self.t_stop is None:
+            self.t_stop = time.perf_counter()
+
+    def seconds(self) -> float:
+        import time
+
+        if self.t_start is None:
+            return 0.0
+        end = time.perf_counter() if self.t_stop is None else self.t_stop
+        return max(end - self.t_start - self.eval_s, 0.0)
+
+    def fps(self, num_timesteps: int) -> float | None:
+        s = self.seconds()
+        return None if self.t_start is None or s <= 0 else (int(num_timesteps) - self.steps_start) / s
+
+    def timed(self, evaluator: Callable[[Any], dict]) -> Callable[[Any], dict]:
+        import time
+
+        def run(model: Any) -> dict:
+            t = time.perf_counter()
+            try:
+                return evaluator(model)
+            finally:
+                self.eval_s += time.perf_counter() - t
+
+        return run
+
+
+def make_progress_callback(display: ProgressDisplay, clock: LearnClock, every_s: float = 0.5):
+    """SB3 callback: starts ``clock`` with ``learn`` and updates ``display`` (count and fps)."""
+    import time
+
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class _Progress(BaseCallback):
+        def __init__(self) -> None:
+            super().__init__()
+            self._next = 0.0
+
+        def _on_training_start(self) -> None:
+            if clock.t_start is None:  # the runner starts it just before learn()
+                clock.start(self.num_timesteps)
+            display.phase("training")
+
+        def _on_step(self) -> bool:
+            now = time.perf_counter()
+            if now >= self._next:
+                self._next = now + every_s
+                display.update(self.num_timesteps, clock.fps(self.num_timesteps))
+            return True
+
+        def _on_rollout_end(self) -> None:
+            display.update(self.num_timesteps, clock.fps(self.num_timesteps))
+
+        def _on_training_end(self) -> None:
+            display.update(self.num_timesteps, clock.fps(self.num_timesteps))
+
+    return _Progress()

@@ -28,7 +28,8 @@ The checkpoint is taken at a rollout boundary (``_on_rollout_start``: after the 
 each env is put back mid-episode by replaying its episode (see
 :class:`EpisodeRecorder`), then the RNGs are restored. ``checkpoints/latest.json`` names the
 newest complete checkpoint; it is replaced atomically after the folder is complete, so the
-loader never sees a half-written checkpoint. The two newest checkpoints are kept.
+loader never sees a half-written checkpoint. The newest ``keep`` checkpoints are kept (``smc-train
+--keep-checkpoints``, default 2; 0 keeps every one, the points of a learning curve: docs/curves.md).
 
 The safe file formats live in :mod:`train.safe_io`, the signal handling in
 :mod:`train.signals`; both are re-exported here.
@@ -274,7 +275,8 @@ def save_checkpoint(model: Any, run_dir: str | Path, extra: dict[str, Any] | Non
                     at_rollout_start: bool = False) -> Path:
     """Save ``checkpoints/step_<N>`` (see the module docstring); call it at a rollout boundary:
     from ``_on_rollout_start`` (``at_rollout_start``: gSDE's exploration noise of the coming
-    collection is already drawn, and kept) or outside ``learn``."""
+    collection is already drawn, and kept) or outside ``learn``. ``keep``: how many of the newest
+    checkpoints stay (0: all)."""
     root = Path(run_dir) / CKPT_DIR
     step = int(model.num_timesteps)
     d = root / f"step_{step:012d}"
@@ -339,10 +341,10 @@ def save_checkpoint(model: Any, run_dir: str | Path, extra: dict[str, Any] | Non
     state.update(extra or {})
     atomic_write_json(d / "state.json", state)
     atomic_write_json(root / LATEST, {"dir": d.name, "num_timesteps": step})
-    # prune all but the newest `keep` complete checkpoints
-    olds = sorted(p for p in root.glob("step_*") if p.is_dir() and p.name != d.name)
-    for p in olds[: max(0, len(olds) - (keep - 1))]:
-        shutil.rmtree(p, ignore_errors=True)
+    if keep > 0:  # prune all but the newest `keep` complete checkpoints (0: keep every one)
+        olds = sorted(p for p in root.glob("step_*") if p.is_dir() and p.name != d.name)
+        for p in olds[: max(0, len(olds) - (keep - 1))]:
+            shutil.rmtree(p, ignore_errors=True)
     return d
 
 
@@ -459,9 +461,10 @@ def _restore_sde_once(model: Any, path: Path) -> None:
 
 
 def make_callbacks(run_dir: Path, every: int, stopper: GracefulExit, extra: Callable[[], dict] | None = None,
-                   on_training_start: Callable[[Any], None] | None = None):
+                   on_training_start: Callable[[Any], None] | None = None, keep: int = 2):
     """SB3 callback: a checkpoint at the start of a collection (after the previous ``train()``),
-    every ``every`` timesteps, and on a signal (then :class:`StopAtBoundary` ends ``learn``)."""
+    every ``every`` timesteps, and on a signal (then :class:`StopAtBoundary` ends ``learn``);
+    the newest ``keep`` checkpoints stay (0: all)."""
     from stable_baselines3.common.callbacks import BaseCallback
 
     class _Checkpoint(BaseCallback):
@@ -479,10 +482,10 @@ def make_callbacks(run_dir: Path, every: int, stopper: GracefulExit, extra: Call
 
         def _on_rollout_start(self) -> None:
             if stopper.requested:
-                raise StopAtBoundary(save_checkpoint(self.model, run_dir, extra() if extra else None,
+                raise StopAtBoundary(save_checkpoint(self.model, run_dir, extra() if extra else None, keep=keep,
                                                      at_rollout_start=True))
             if every and every > 0 and self.num_timesteps - self.last_saved >= every:
-                save_checkpoint(self.model, run_dir, extra() if extra else None, at_rollout_start=True)
+                save_checkpoint(self.model, run_dir, extra() if extra else None, keep=keep, at_rollout_start=True)
                 self.last_saved = self.num_timesteps
 
     return _Checkpoint()

@@ -26,7 +26,8 @@ def main(argv: list[str] | None = None) -> int:
     try:
         from train.validate import check_args
 
-        check_args(dataclasses.asdict(args))  # before anything is built (the config is checked by runner.train)
+        # before anything is built (the config is checked by runner.train)
+        check_args(dataclasses.asdict(args))
         return _run(args, argv, cmd, runner)
     except SmcGymError as exc:  # a usage/config problem: say what and how to fix, no traceback
         print(f"smc-train: error: {exc}", file=sys.stderr)
@@ -45,6 +46,12 @@ def _run(args: TrainArgs, argv: list[str], cmd: list[str], runner) -> int:
         run_dir, code = runner.train(d, argv=cmd)
     status = "done" if code == 0 else f"interrupted (exit {code}); continue with: smc-train --resume {run_dir}"
     print(f"smc-train: {status}; run folder {run_dir}", file=sys.stderr)
+    if code == 0:
+        from train.evaluation import final_lines
+        from train.metadata import read_run
+
+        for line in final_lines(read_run(run_dir)[0]):  # the last lines: trained vs base SMC, same seeds
+            print(line)
     return code
 
 

@@ -99,6 +99,10 @@ class Evaluator:
             a, _ = model.predict(o, deterministic=True)
             return a
 
+        return self.evaluate(predict)
+
+    def evaluate(self, predict: Callable[[np.ndarray], np.ndarray]) -> dict[str, Any]:
+        """The plan's episodes under ``predict`` (agent observation -> agent action)."""
         rows = []
         with ck.rng_preserved():  # an evaluation never changes what the training draws
             for sc, seed in self.plan:
@@ -113,6 +117,84 @@ class Evaluator:
         out["episodes"] = rows
         return out
 
+
+def zero_action(space: gym.spaces.Box) -> Callable[[np.ndarray], np.ndarray]:
+    """``predict`` of a zero residual (the base controller alone, bitwise): zeros of the
+    action's shape, one row per observation row when the observations are a batch."""
+    shape = tuple(space.shape)
+
+    def predict(obs: np.ndarray) -> np.ndarray:
+        o = np.asarray(obs)
+        lead = o.shape[:-1] if o.ndim > 1 else ()
+        return np.zeros((*lead, *shape), dtype=space.dtype)
+
+    return predict
+
+
+def base_evaluation(spec: dict[str, Any], run: RunConfig | Mapping[str, Any], evaluator: Evaluator) -> dict[str, Any] | None:
+    """The base SMC on the final evaluation's plan (same scenarios, seeds and env kwargs).
+
+    Residual runs (single and multi-agent): the run's own evaluator under a zero residual,
+    which reproduces the base controller bitwise. Pure RL on a plain id: the plant's residual
+    id with its default base controller, zero residual, on the same plan. None when the plant
+    has no residual id (nothing to compare with)."""
+    import smc_gym
+
+    if spec.get("kind") in ("residual", "multiagent"):
+        ev = evaluator
+        name = spec["base"]
+    else:
+        rid = next((r for r, v in smc_gym.RESIDUAL_ENVS.items() if v[0] == spec.get("env_id")), None)
+        if rid is None:
+            return None
+        base_id, name, scale, period = smc_gym.RESIDUAL_ENVS[rid]
+        bspec = {"kind": "residual", "env_id": rid, "base_id": base_id, "base": name, "scale": list(scale),
+                 "agent_period": int(period)}
+        ev = Evaluator(bspec, RunConfig.of(run).replace(obs_indices=None))
+    env0 = next(iter(ev.envs.values()))
+    space = env0.action_space(env0.possible_agents[0]) if callable(env0.action_space) else env0.action_space
+    out = ev.evaluate(zero_action(space))
+    out["controller"] = name
+    return out
+
+
+def comparison(final: dict[str, Any], base: dict[str, Any] | None) -> dict[str, Any]:
+    """Trained vs base on the same plan: IAE (the evaluation's primary metric, lower is
+    better) and chattering index ``ci`` (lower is smoother), each with the ratio trained / base."""
+    out: dict[str, Any] = {"primary": "iae", "trained": {k: final[k] for k in ("return", "iae", "ci")}}
+    if base is None:
+        return out
+    out["base"] = {"controller": base["controller"], **{k: base[k] for k in ("return", "iae", "ci")}}
+    out["ratio"] = {k: (final[k] / base[k] if base[k] else None) for k in ("iae", "ci")}
+    return out
+
+
+def final_lines(meta: dict[str, Any]) -> list[str]:
+    """The closing lines of ``smc-train`` (from run.json's ``final_eval`` and ``final_vs_base``)."""
+    fin, cmp_ = meta.get("final_eval"), meta.get("final_vs_base")
+    if not fin or not cmp_:
+        return []
+    n = len(fin.get("episodes") or []) or len(eval_plan_of(meta))
+    lines = [f"final evaluation ({n} episodes, evaluation seeds of run.json seeds.eval_plan):"]
+    t = cmp_["trained"]
+    lines.append(f"  trained policy : IAE {t['iae']:.6g}  chattering {t['ci']:.6g}  return {t['return']:.6g}")
+    if "base" in cmp_:
+        b, r = cmp_["base"], cmp_["ratio"]
+        lines.append(f"  base {b['controller']:<9} : IAE {b['iae']:.6g}  chattering {b['ci']:.6g}  return {b['return']:.6g}")
+
+        def fmt(x: float | None) -> str:
+            return "n/a" if x is None else f"{x:.4g}"
+
+        lines.append(f"  ratio trained/base: IAE {fmt(r['iae'])}  chattering {fmt(r['ci'])}  (< 1: better than the base)")
+    else:
+        lines.append("  (no base SMC for this env id: nothing to compare with)")
+    if meta.get("fps") is not None:
+        lines.append(f"  training throughput: {meta['fps']:,.0f} agent steps/s (fps in run.json)")
+    return lines
+
+
+def eval_plan_of(meta: dict[str, Any]) -> list:
+    return list(((meta.get("seeds") or {}).get("eval_plan")) or [])
 
 
 SELECT_BY = ("return", "log_iae")

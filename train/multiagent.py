@@ -7,10 +7,13 @@ every control step on that follower's observation; the agent of follower ``a`` a
 ``clip(u_base_a + scale * a_a)``. Its observation is the follower's observation plus
 ``u_base_a / tau_max``. A zero residual reproduces the base controllers exactly.
 
-For SB3 the parallel env becomes a VecEnv with one entry per follower (SuperSuit
-``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1(..., base_class="stable_baselines3")``),
-so one policy is trained on every follower's experience (parameter sharing). ``n_envs``
-copies of the formation are concatenated. Training episodes are reset with seeds drawn from
+For SB3 the formations become a VecEnv with one entry per follower, so one policy is trained
+on every follower's experience (parameter sharing), ``n_envs`` formations x F followers
+entries: by default (``--vec native``) one batch of the USV residual vector env
+(:class:`FollowerView` under :class:`train.native.TrainingVectorEnv`), with ``--vec dummy``
+(or ``subproc``) SuperSuit's ``pettingzoo_env_to_vec_env_v1`` + ``concat_vec_envs_v1(...,
+base_class="stable_baselines3")`` of the parallel env; with one training scenario both give the
+same transitions (tests/test_train_native.py). Training episodes are reset with seeds drawn from
 ``train_seed_range`` (as in :mod:`train.envs`).
 """
 
@@ -22,6 +25,7 @@ from typing import Any
 import numpy as np
 from gymnasium import spaces
 
+from smc_gym.errors import ConfigError
 from train.envs import train_mixture
 from train.evaluation import Evaluator, eval_plan, step_iae, step_variation
 from train.run_config import RunConfig
@@ -227,14 +231,114 @@ class ScenarioMixtureParallel(ParallelEnv):
             m.set_seed_state(st)
 
 
+USV_RESIDUAL_ID = "smc_gym/USVFormationResidual-v0"  # its native vector env: the batched formations
+
+
+class FollowerView:
+    """``n`` formations of the USV residual vector env (``DISABLED`` autoreset) as (n, F)
+    follower entries: a member of :class:`train.native.TrainingVectorEnv` with ``group=F``.
+
+    Follower a's entry is what :class:`ResidualParallelEnv` gives the shared policy: its
+    observation, then (``base_action_in_obs``) its base action over ``tau_max``; its action
+    is its residual in [-1, 1] (3,); its reward the task's per-follower reward
+    (:meth:`smc_gym.envs.usv_task.FormationTask.rewards` of its formation error and control,
+    0 when the formation diverged); the flags are the formation's. ``step`` takes (n, F, 3)
+    and returns (n, F, ...) arrays and per-entry infos (``t``, ``control``, ... as (n, F, ...));
+    ``reset(seed, options)`` is the vector env's, per formation."""
+
+    def __init__(self, venv: Any) -> None:
+        self.venv = venv
+        inner = venv.env
+        self.F, self.n_obs, self.agents = int(inner.n_followers), int(inner.n_obs), list(inner.agents)
+        self.task, self.dt, self.num_envs = inner.task, float(inner.dt), int(venv.num_envs)
+        self.metadata = venv.metadata
+        extra = int(venv.single_observation_space.shape[0]) - self.F * self.n_obs  # 3 F base actions, or 0
+        self.single_observation_space = spaces.Box(-np.inf, np.inf, shape=(self.n_obs + extra // self.F,),
+                                                   dtype=np.float64)
+        self.single_action_space = spaces.Box(-1.0, 1.0, shape=(3,), dtype=np.float32)
+        self.high = np.asarray(inner.single_action_space.high, np.float64)[:3]
+
+    def _obs(self, o: np.ndarray) -> np.ndarray:
+        n, F, d = o.shape[0], self.F, self.n_obs
+        own = o[:, : F * d].reshape(n, F, d)
+        if o.shape[1] == F * d:
+            return own
+        return np.concatenate([own, o[:, F * d:].reshape(n, F, -1)], axis=2)
+
+    def _entries(self, info: dict[str, Any]) -> dict[str, Any]:
+        ag = info.get("agents") or {}
+        out: dict[str, Any] = {}
+        for key in ag.get(self.agents[0], {}):
+            if key.startswith("_") or not all(key in ag.get(a, {}) for a in self.agents):
+                continue
+            out[key] = np.stack([np.asarray(ag[a][key]) for a in self.agents], axis=1)
+        return out
+
+    def _rewards(self, ent: dict[str, Any], n: int) -> np.ndarray:
+        z = np.transpose(ent["formation_error"], (2, 1, 0))  # (3, F, n)
+        u = np.transpose(ent["control"], (2, 1, 0))
+        r = np.asarray(self.task.rewards([z], [u], self.dt)[0]).T  # (n, F)
+        return np.where(np.asarray(ent.get("diverged", np.zeros((n, self.F))), dtype=bool), 0.0, r)
+
+    def step(self, actions: np.ndarray):
+        n = self.num_envs
+        o, _, te, tr, info = self.venv.step(np.asarray(actions).reshape(n, 3 * self.F))
+        ent = self._entries(info)
+        rep = np.ones((1, self.F), dtype=bool)
+        return self._obs(o), self._rewards(ent, n), np.asarray(te)[:, None] & rep, np.asarray(tr)[:, None] & rep, ent
+
+    def reset(self, *, seed: Any = None, options: dict | None = None):
+        o, info = self.venv.reset(seed=seed, options=options)
+        return self._obs(o), self._entries(info)
+
+    def close(self) -> None:
+        self.venv.close()
+
+
+def make_native_multiagent_vec_env(spec: dict[str, Any], run: RunConfig | Mapping[str, Any], seed: int, n_envs: int):
+    """``--vec native``: ``n_envs`` formations x F followers as N F SB3 entries of one batch
+    (:class:`train.native.TrainingVectorEnv` over :class:`FollowerView` members; the mixture,
+    seed range and the chatter/action terms as :func:`make_residual_parallel`'s)."""
+    import gymnasium as gym
+    from gymnasium.vector import AutoresetMode
+
+    from train import native
+
+    run = RunConfig.of(run)
+    why = native.native_refusal(spec, run, n_envs)
+    if why:
+        raise ConfigError(why)
+    members = []
+    for scenario, r, rows in native.mixture_slots(run, n_envs):
+        kw = dict(r.env_kwargs or {})
+        if scenario is not None:
+            kw["scenario"] = scenario
+        venv = FollowerView(gym.make_vec(
+            USV_RESIDUAL_ID, num_envs=len(rows), vectorization_mode="vector_entry_point",
+            autoreset_mode=AutoresetMode.DISABLED, base=spec["base"], scale=list(spec.get("scale") or USV_SCALE),
+            agent_period=int(spec.get("agent_period", 1)), base_action_in_obs=bool(r.base_action_in_obs), **kw))
+        # the parallel env's terms only (no absolute-error / termination terms there)
+        shaping = native.BatchShaping(r.replace(abs_error_coef=0.0, termination_penalty=0.0), len(rows) * venv.F,
+                                      venv.high, venv.dt * int(spec.get("agent_period", 1)), action_first=True)
+        members.append((venv, rows, shaping))
+    lo, hi = run.train_seed_range or (0, 900)
+    tv = native.TrainingVectorEnv(members, None, (int(lo), int(hi)), native.slot_seeds(seed, n_envs), "native",
+                                  group=members[0][0].F)
+    return native.NativeSB3VecEnv(tv)
+
+
 def make_multiagent_vec_env(spec: dict[str, Any], run: RunConfig | Mapping[str, Any], seed: int, n_envs: int,
                             vec: str):
-    """SB3 VecEnv with one entry per follower of ``n_envs`` formations (parameter sharing)."""
+    """SB3 VecEnv with one entry per follower of ``n_envs`` formations (parameter sharing):
+    ``vec="native"`` the batched formations (:func:`make_native_multiagent_vec_env`), else
+    SuperSuit's conversion of the parallel env (``dummy``: in-process, ``subproc``: 2 processes)."""
     import supersuit as ss
     from stable_baselines3.common.vec_env import VecMonitor
 
     spec.setdefault("scale", list(USV_SCALE))
     spec.setdefault("agent_period", 1)
+    if vec == "native":
+        return make_native_multiagent_vec_env(spec, run, seed, n_envs)
     members = [make_residual_parallel(spec, r, scen, training=True, seed=int(seed) + k)
                for k, (scen, r) in enumerate(train_mixture(run))]
     par = members[0] if len(members) == 1 else ScenarioMixtureParallel(members, seed=int(seed))

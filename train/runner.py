@@ -77,7 +77,13 @@ from train.artifacts import (  # noqa: F401 - re-exported
     sidecar,
     vecnormalize_file,
 )
-from train.callbacks import make_eval_callback, make_wall_limit_callback  # noqa: F401 - re-exported
+from train.callbacks import (  # noqa: F401 - re-exported
+    LearnClock,
+    ProgressDisplay,
+    make_eval_callback,
+    make_progress_callback,
+    make_wall_limit_callback,
+)
 from train.config import dump_yaml, resolve_config, split_config
 from train.envs import (  # noqa: F401 - re-exported
     TRAIN_SCENARIOS,
@@ -86,7 +92,15 @@ from train.envs import (  # noqa: F401 - re-exported
     train_env_fn,
     train_mixture,
 )
-from train.evaluation import SELECT_BY, Evaluator, episode_metrics, eval_plan, selection_score  # noqa: F401
+from train.evaluation import (  # noqa: F401
+    SELECT_BY,
+    Evaluator,
+    base_evaluation,
+    comparison,
+    episode_metrics,
+    eval_plan,
+    selection_score,
+)
 from train.export import export_policy  # noqa: F401 - re-exported
 from train.metadata import (
     _now,
@@ -99,7 +113,15 @@ from train.metadata import (
 from train.model import ACTIVATIONS, _warm_start, build_model, policy_kwargs, wrap_normalize  # noqa: F401
 from train.run_config import RunConfig
 from train.shaping import *  # noqa: F403 - re-exported: the shaping wrappers (train.shaping.__all__)
-from train.targets import MULTIAGENT_IDS, TARGETS, plant_of, resolve_env, target_of  # noqa: F401
+from train.targets import (  # noqa: F401 - re-exported
+    MULTIAGENT_IDS,
+    NATIVE_MIN_ENVS_PER_MEMBER,
+    TARGETS,
+    choose_vec,
+    plant_of,
+    resolve_env,
+    target_of,
+)
 from train.validate import check_run
 
 _read_run = read_run  # the reader ``--resume`` uses (older name)
@@ -128,7 +150,9 @@ def train(args: dict[str, Any], argv: list[str] | None = None) -> tuple[Path, in
         cfg["n_envs"] = int(args["n_envs"])
     if not cfg.get("train_scenarios"):
         cfg["train_scenarios"] = default_train_scenarios(plant_of(spec["env_id"]))
-    check_run(args, spec, cfg)  # flags, hyperparameters, run keys, envs: refused before the run folder exists
+    # flags, hyperparameters, run keys, envs: refused before the run folder exists
+    check_run(args, spec, cfg)
+    choose_vec(spec, RunConfig.of(split_config(cfg)[0]), int(cfg.get("n_envs") or 1), args.get("vec"))
     run_dir = Path(args["out"]) if args.get("out") else default_run_dir(args["env"], args["algo"], int(args["seed"]))
     if (run_dir / "run.json").exists():
         raise ConfigError(f"{run_dir} already holds a run; continue it with `smc-train --resume {run_dir}`")
@@ -194,6 +218,7 @@ def resume(run_dir: str | Path, argv: list[str] | None = None, overrides: dict[s
         raise ConfigError(f"{run_dir}: --resume continues the run as it was started; these flags conflict with its "
                           f"recorded values: {said}. Drop them (only --timesteps, --vec, --threads, --no-progress may "
                           f"change), or start a new run with another --out")
+    _check_vec_switch(run_dir, meta, cfg, overrides.get("vec"))
     new_total = overrides.pop("timesteps", None)
     args.update({k: v for k, v in overrides.items() if k in RESUME_MAY_CHANGE})
     rec = {"at": _now(), "command": " ".join(argv if argv is not None else sys.argv),
@@ -208,6 +233,20 @@ def resume(run_dir: str | Path, argv: list[str] | None = None, overrides: dict[s
     return run_dir, _run_segment(run_dir, meta, cfg, args, resume=True)
 
 
+def _check_vec_switch(run_dir: Path, meta: dict[str, Any], cfg: dict[str, Any], vec: str | None) -> None:
+    """``--resume --vec``: dummy and subproc run the same single envs (either may continue the
+    other), the native batch does not (its checkpoints replay batch slots)."""
+    if vec is None:
+        return
+    done = [s.get("vec") for s in meta.get("segments") or [] if s.get("vec")]
+    was = done[-1] if done else meta["args"].get("vec")
+    if was is None:
+        was = choose_vec(meta["spec"], RunConfig.of(split_config(cfg)[0]), int(cfg.get("n_envs") or 1), None)
+    if (vec == "native") != (was == "native"):
+        raise ConfigError(f"{run_dir}: trained with --vec {was}; --resume --vec {vec} would train another batch "
+                          f"(native and dummy/subproc checkpoints differ): resume with --vec {was}, or drop --vec")
+
+
 def _run_segment(run_dir: Path, meta: dict[str, Any], cfg: dict[str, Any], args: dict[str, Any], resume: bool) -> int:
     import torch
 
@@ -220,9 +259,20 @@ def _run_segment(run_dir: Path, meta: dict[str, Any], cfg: dict[str, Any], args:
     run_keys, algo_kw = split_config(cfg)
     run = RunConfig.of(run_keys)  # the typed run keys (config.yml keeps the mapping)
     n_envs = int(cfg.get("n_envs") or 1)
-    venv = build_vec_env(spec, run, seed, n_envs, args.get("vec") or "dummy")
+    target = int(cfg["n_timesteps"])
+    # checkpoints kept (0: every one); a run recorded before the flag existed keeps 2
+    keep = 2 if args.get("keep_checkpoints") is None else int(args["keep_checkpoints"])
+    display = ProgressDisplay(target, int(meta.get("timesteps") or 0), enabled=bool(args.get("progress", True)))
+    display.phase("building the envs and the model")
+    try:
+        vec = choose_vec(spec, run, n_envs, args.get("vec"))
+        venv = build_vec_env(spec, run, seed, n_envs, vec)
+    except BaseException:
+        display.close()
+        raise
     tb = str(run_dir / "tb") if tensorboard_available() else None
     state: dict[str, Any] = {}
+    clock = LearnClock()
     try:
         venv = wrap_normalize(venv, run, float(algo_kw.get("gamma", 0.99)))
         # the model is always built from the run's config, as a new run builds it; a
@@ -242,16 +292,21 @@ def _run_segment(run_dir: Path, meta: dict[str, Any], cfg: dict[str, Any], args:
             # wall time up to the checkpoint (a SIGKILLed segment never wrote its own record)
             meta["wall_time_s"] = float(state.get("wall_time_s", meta.get("wall_time_s", 0.0)))
         elif run.warm_start:
+            display.phase("warm start (behaviour cloning, see run.json warm_start)")
             meta["warm_start"] = _warm_start(model, venv, run.warm_start, spec, seed)
             # a run interrupted from here resumes from the warm-started weights
-            ck.save_checkpoint(model, run_dir, {"wall_time_s": time.time() - t0, "eval": None})
+            ck.save_checkpoint(model, run_dir, {"wall_time_s": time.time() - t0, "eval": None}, keep=keep)
+        elif keep == 0:
+            # every checkpoint kept: the first point of the learning curve is the initial policy
+            # (saving draws no random number, so the training is the same as without it)
+            ck.save_checkpoint(model, run_dir, {"wall_time_s": time.time() - t0, "eval": None}, keep=keep)
         ck.atomic_write_json(run_dir / "run.json", meta)
-        target = int(cfg["n_timesteps"])
+        display.update(int(model.num_timesteps))
         evaluator = target_of(spec).build_evaluator(spec, run)
         elapsed_before = float(meta.get("wall_time_s", 0.0))
         from stable_baselines3.common.callbacks import CallbackList
 
-        eval_cb = make_eval_callback(run_dir, evaluator, int(args.get("eval_freq") or 0), stopper,
+        eval_cb = make_eval_callback(run_dir, clock.timed(evaluator), int(args.get("eval_freq") or 0), stopper,
                                      select_by=str(run.select_by or "return"), restore=state.get("eval"),
                                      save_best=lambda m: save_model_files(m, run_dir, "best_model.zip", spec, cfg, algo))
 
@@ -262,19 +317,23 @@ def _run_segment(run_dir: Path, meta: dict[str, Any], cfg: dict[str, Any], args:
         noise = state.get("action_noise")
         cbs = CallbackList([
             ck.make_callbacks(run_dir, int(args.get("checkpoint_freq") or 0), stopper, extra,
-                              on_training_start=lambda m: ck.restore_action_noise(m, noise)),
+                              on_training_start=lambda m: ck.restore_action_noise(m, noise), keep=keep),
             eval_cb,
             wall_cb,
+            make_progress_callback(display, clock),
         ])
         remaining = target - int(model.num_timesteps)
         start_steps = int(model.num_timesteps)
         stopped_at: Path | None = None
         if remaining > 0 and not stopper.requested:
             try:
+                clock.start(start_steps)
                 model.learn(remaining, callback=cbs, reset_num_timesteps=not resume,
-                            progress_bar=bool(args.get("progress", True)), tb_log_name="run")
+                            progress_bar=False, tb_log_name="run")
             except ck.StopAtBoundary as stop:  # a signal: checkpoint saved at the rollout boundary
                 stopped_at = stop.checkpoint
+            finally:
+                clock.stop()
         if wall_cb.hit:
             meta["stopped_at_wall_limit"] = {"max_wall_time_s": float(run.max_wall_time_s),
                                              "timesteps": int(model.num_timesteps)}
@@ -282,26 +341,44 @@ def _run_segment(run_dir: Path, meta: dict[str, Any], cfg: dict[str, Any], args:
                "wall_time_s": time.time() - t0, "started": _dt.datetime.fromtimestamp(t0, _dt.timezone.utc).isoformat(timespec="seconds")}
         finished = int(model.num_timesteps) >= target or wall_cb.hit
         if stopped_at is not None or (stopper.requested and not finished):
-            ckpt = stopped_at or ck.save_checkpoint(model, run_dir, extra())
+            ckpt = stopped_at or ck.save_checkpoint(model, run_dir, extra(), keep=keep)
             meta["status"] = "interrupted"
             seg["stopped_by_signal"] = int(stopper.signum)
             seg["checkpoint"] = ckpt.name
             code = stopper.exit_code
         else:
-            ck.save_checkpoint(model, run_dir, extra())
+            ck.save_checkpoint(model, run_dir, extra(), keep=keep)
             save_model_files(model, run_dir, "model.zip", spec, cfg, algo)
+            display.phase("final evaluation")
             final = evaluator(model)
             meta["final_eval"] = final
+            meta["final_vs_base"] = comparison(final, base_evaluation(spec, run, evaluator))
             meta["status"] = "done"
             code = 0
         seg["steps_per_s"] = (seg["end_timesteps"] - start_steps) / max(seg["wall_time_s"], 1e-9)
+        seg["learn_s"] = learn_s = clock.seconds()  # learn() minus its periodic evaluations
+        seg["fps"] = (seg["end_timesteps"] - start_steps) / learn_s if learn_s > 0 else None
+        seg["vec"] = vec
+        if vec == "native":
+            seg["vec_backend"] = getattr(venv, "vec_backend", None)  # native, or sync where an id has no vector env
         meta["segments"].append(seg)
+        meta["fps"] = _run_fps(meta["segments"])
         meta["timesteps"] = int(model.num_timesteps)
         meta["wall_time_s"] = elapsed_before + seg["wall_time_s"]
         meta["finished"] = _now()
         ck.atomic_write_json(run_dir / "run.json", meta)
         return code
     finally:
+        display.close()
         stopper.restore()
         venv.close()
+
+
+def _run_fps(segments: list[dict[str, Any]]) -> float | None:
+    """``fps`` of run.json: agent steps per second of ``learn`` over all segments (each
+    segment's steps over its ``learn_s``, the seconds of ``learn`` outside the periodic
+    evaluations; see :class:`train.callbacks.LearnClock`)."""
+    steps = sum(int(s["end_timesteps"]) - int(s["start_timesteps"]) for s in segments if s.get("learn_s"))
+    secs = sum(float(s["learn_s"]) for s in segments if s.get("learn_s"))
+    return steps / secs if secs > 0 else None
 

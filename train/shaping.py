@@ -1,6 +1,10 @@
 """Training-only env wrappers of ``smc-train``: the episode-seed range, the scenario mixture,
 the observation selection and the reward-shaping terms (chatter, absolute error, action,
-termination). Evaluation never wraps with the shaping terms (``training=False``)."""
+termination). Evaluation never wraps with the shaping terms (``training=False``).
+
+Each term's formula is a function here (``*_term``) that broadcasts over a leading batch
+axis; the wrappers apply them to one env, :class:`train.native.BatchShaping` to a batch (the
+``--vec native`` path), so the rule is written once."""
 
 from __future__ import annotations
 
@@ -12,6 +16,42 @@ from smc_gym.errors import ConfigError
 # the wrappers (re-exported by train.runner with ``import *``)
 __all__ = ["AbsErrorPenalty", "ActionPenalty", "ChatterPenalty", "ObsSelect", "ScenarioMixture", "SeedRange",
            "TerminationPenalty"]
+
+
+def chatter_high(env: gym.Env) -> np.ndarray:
+    """The per-channel normalisation of the chatter term: the plant's actuator limit (1 where
+    it is not finite and positive)."""
+    high = np.asarray(env.unwrapped.action_space.high, dtype=np.float64)
+    return np.where(np.isfinite(high) & (high > 0), high, 1.0)
+
+
+def chatter_term(u: np.ndarray, u_prev: np.ndarray, high: np.ndarray) -> np.ndarray:
+    """``sum_i |u_i - u_prev_i| / high_i`` over the last axis (controls in the plant's unit)."""
+    return np.sum(np.abs(u - u_prev) / high, axis=-1)
+
+
+def tracked_error(state: np.ndarray, reference: np.ndarray, pos: list[int]) -> np.ndarray:
+    """The tracked states' errors ``state[pos] - reference[:len(pos)]`` (last axis: entries)."""
+    state, reference = np.asarray(state), np.asarray(reference)
+    ref = reference.reshape(-1) if state.ndim == 1 else reference.reshape(state.shape[0], -1)
+    return state[..., pos] - ref[..., : len(pos)]
+
+
+def abs_error_term(coef: float, e: np.ndarray, dt: np.ndarray | float, e_scale: float) -> np.ndarray:
+    """``coef * dt * sum_i |e_i| / e_scale`` over the last axis (dt in s), in that order."""
+    return coef * dt * np.sum(np.abs(e), axis=-1) / e_scale
+
+
+def agent_dt(env: gym.Env) -> float:
+    """The seconds the action penalty weighs an agent step with (``dt`` times the env's
+    ``agent_period`` attribute when the outermost wrapper has one, else 1)."""
+    return float(getattr(env.unwrapped, "dt", 1.0)) * int(getattr(env, "agent_period", 1) or 1)
+
+
+def action_term(a: np.ndarray) -> np.ndarray:
+    """``mean_i a_i^2`` over the last axis of the agent action clipped to [-1, 1]."""
+    a = np.clip(np.asarray(a, dtype=np.float64), -1.0, 1.0)
+    return np.mean(a * a, axis=-1)
 
 
 class SeedRange(gym.Wrapper):
@@ -90,8 +130,7 @@ class ChatterPenalty(gym.Wrapper):
     def __init__(self, env: gym.Env, coef: float) -> None:
         super().__init__(env)
         self.coef = float(coef)
-        high = np.asarray(env.unwrapped.action_space.high, dtype=np.float64)
-        self._high = np.where(np.isfinite(high) & (high > 0), high, 1.0)
+        self._high = chatter_high(env)
         self._u_prev: np.ndarray | None = None
 
     def reset(self, **kw):
@@ -103,9 +142,18 @@ class ChatterPenalty(gym.Wrapper):
         obs, r, term, trunc, info = self.env.step(action)
         u = np.asarray(info.get("control", 0.0), dtype=np.float64)
         if self._u_prev is not None:
-            r = float(r) - self.coef * float(np.sum(np.abs(u - self._u_prev) / self._high))
+            r = float(r) - self.coef * float(chatter_term(u, self._u_prev, self._high))
         self._u_prev = u
         return obs, r, term, trunc, info
+
+
+def selected_box(box: gym.spaces.Box, indices: list[int]) -> tuple[np.ndarray, gym.spaces.Box]:
+    """``obs_indices`` as an index array, and the observation space of the selected entries."""
+    idx = np.asarray(indices, dtype=np.int64)
+    n = box.shape[0]
+    if idx.size == 0 or idx.min() < -n or idx.max() >= n:
+        raise ConfigError(f"obs_indices {indices!r} out of range for an observation of size {n}")
+    return idx, gym.spaces.Box(box.low[idx], box.high[idx], dtype=box.dtype)
 
 
 class ObsSelect(gym.ObservationWrapper):
@@ -114,12 +162,7 @@ class ObsSelect(gym.ObservationWrapper):
 
     def __init__(self, env: gym.Env, indices: list[int]) -> None:
         super().__init__(env)
-        self.indices = np.asarray(indices, dtype=np.int64)
-        n = env.observation_space.shape[0]
-        if self.indices.size == 0 or self.indices.min() < -n or self.indices.max() >= n:
-            raise ConfigError(f"obs_indices {indices!r} out of range for an observation of size {n}")
-        box = env.observation_space
-        self.observation_space = gym.spaces.Box(box.low[self.indices], box.high[self.indices], dtype=box.dtype)
+        self.indices, self.observation_space = selected_box(env.observation_space, indices)
 
     def observation(self, obs):
         return np.asarray(obs)[self.indices]
@@ -143,8 +186,8 @@ class AbsErrorPenalty(gym.Wrapper):
     def step(self, action):
         obs, r, term, trunc, info = self.env.step(action)
         if self._pos:
-            e = np.asarray(info["state"])[self._pos] - np.asarray(info["reference"]).reshape(-1)[: len(self._pos)]
-            r = float(r) - self.coef * (float(info["t"]) - self._t) * float(np.sum(np.abs(e))) / self.e_scale
+            e = tracked_error(info["state"], info["reference"], self._pos)
+            r = float(r) - float(abs_error_term(self.coef, e, float(info["t"]) - self._t, self.e_scale))
         self._t = float(info["t"])
         return obs, r, term, trunc, info
 
@@ -157,13 +200,11 @@ class ActionPenalty(gym.Wrapper):
     def __init__(self, env: gym.Env, coef: float) -> None:
         super().__init__(env)
         self.coef = float(coef)
-        base = env.unwrapped
-        self._dt = float(getattr(base, "dt", 1.0)) * int(getattr(env, "agent_period", 1) or 1)
+        self._dt = agent_dt(env)
 
     def step(self, action):
         obs, r, term, trunc, info = self.env.step(action)
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
-        return obs, float(r) - self.coef * self._dt * float(np.mean(a * a)), term, trunc, info
+        return obs, float(r) - self.coef * self._dt * float(action_term(action)), term, trunc, info
 
 
 class TerminationPenalty(gym.Wrapper):

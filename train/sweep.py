@@ -21,7 +21,7 @@ SWEEP.yml (read with the project's safe YAML reader; unknown keys are refused)::
     grid:                       # optional: key -> list of values (the cartesian product)
       learning_rate: [3.0e-4, 1.0e-3]
     flags: {n_envs: 2, eval_freq: 0}   # optional smc-train flags: base, config, n_envs, vec,
-                                       # eval_freq, checkpoint_freq, threads
+                                       # eval_freq, checkpoint_freq, keep_checkpoints, threads
 
 Each trial is ``train.runner.train`` with the argument dict that ``smc-train`` builds from the
 equivalent command line (recorded in its run.json, so the run can be reproduced by hand), or
@@ -59,7 +59,7 @@ from typing import Any
 from smc_gym.errors import ConfigError
 
 SWEEP_KEYS = ("out", "envs", "algos", "seeds", "timesteps", "set", "grid", "flags")
-TRIAL_FLAGS = ("base", "config", "n_envs", "vec", "eval_freq", "checkpoint_freq", "threads")
+TRIAL_FLAGS = ("base", "config", "n_envs", "vec", "eval_freq", "checkpoint_freq", "keep_checkpoints", "threads")
 MAX_RETRIES = 3  # Ray retries of a trial whose worker died; each retry resumes from the last checkpoint
 FINAL_METRICS = ("return", "return_std", "iae", "ci", "mean_log_iae")
 # test-only fault injection: a folder; the first trial to find no marker in it creates one and
@@ -238,7 +238,7 @@ def run_trial(t: Trial) -> int:
         _, code = runner.train(d, argv=["smc-train", *argv])
         return code
     cmd = ["smc-train", "--resume", t.run_dir, "--no-progress"]
-    over: dict[str, Any] = {"progress": False, "vec": t.flags.get("vec", "dummy"), "threads": t.flags.get("threads", 1)}
+    over: dict[str, Any] = {"progress": False, "vec": t.flags.get("vec"), "threads": t.flags.get("threads", 1)}
     if t.timesteps is not None:
         over["timesteps"] = t.timesteps
     _, code = runner.resume(t.run_dir, argv=cmd, overrides=over)

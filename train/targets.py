@@ -6,7 +6,10 @@ id with ``--base``) or ``"multiagent"`` (``usv_formation_v0``: parameter-shared 
 the USV followers). :data:`TARGETS` maps each kind to its :class:`TrainingTarget`, the one
 interface the runner and the exporter use (no other module branches on the kind):
 
-* ``build_vec_env(spec, run, seed, n_envs, vec)``: the SB3 VecEnv of the training envs;
+* ``build_vec_env(spec, run, seed, n_envs, vec)``: the SB3 VecEnv of the training envs
+  (``vec``: ``native``, the batched path of :mod:`train.native`, ``dummy`` or ``subproc``);
+* ``native_refusal(spec, run, n_envs)``: why ``--vec native`` cannot train the config, or None
+  (:func:`choose_vec` picks the mode);
 * ``build_evaluator(spec, run)``: the periodic/final evaluator (``evaluator(model) -> dict``);
 * ``make_env(spec, run, scenario, training)``: one env of the run (a gym env, or the
   follower-wise PettingZoo parallel env), as the run builds it (the shaping terms only with
@@ -29,6 +32,44 @@ import smc_gym
 from smc_gym.errors import ConfigError
 
 MULTIAGENT_IDS = ("usv_formation_v0",)
+#: ``--vec``: the batched training env of the run (train.native), or SB3's Dummy/SubprocVecEnv
+VEC_MODES = ("native", "dummy", "subproc")
+
+
+def default_vec(spec: dict[str, Any]) -> str:
+    """``--vec`` when none is given: ``native`` for the smc_gym ids and the multi-agent USV
+    (each has a batched training path), ``dummy`` for any other registered id."""
+    if spec.get("kind") == "multiagent" or str(spec.get("env_id", "")).startswith("smc_gym/"):
+        return "native"
+    return "dummy"
+
+
+#: without ``--vec``, the native batch is chosen when every mixture member gets at least this many
+#: envs: measured on the 2-core machine (docs/training.md#the-native-batched-path---vec-native), the
+#: native vector envs step slower than the single envs below about 16 envs per member (cart-pole
+#: residual PPO, 2 members, learn fps: 8 envs native 774 vs dummy 1500; 64 envs 4838 vs 2815).
+NATIVE_MIN_ENVS_PER_MEMBER = 16
+
+
+def choose_vec(spec: dict[str, Any], run: Any, n_envs: int, vec: str | None) -> str:
+    """The vec mode a run trains on: ``vec`` as given (``native`` refused with the reason
+    when it cannot train this config), or, when none is given, :func:`default_vec`: ``native``
+    when it can train the config with :data:`NATIVE_MIN_ENVS_PER_MEMBER` envs per mixture member
+    or more, else ``dummy``."""
+    if vec is not None and vec not in VEC_MODES:
+        raise ConfigError(f"--vec {vec!r}: must be one of {list(VEC_MODES)}")
+    mode = vec or default_vec(spec)
+    if mode != "native":
+        return mode
+    why = target_of(spec).native_refusal(spec, run, n_envs)
+    if why and vec == "native":
+        raise ConfigError(why)
+    if vec is None and not why:
+        from train.envs import train_mixture
+
+        if n_envs < NATIVE_MIN_ENVS_PER_MEMBER * len(train_mixture(run)):
+            return "dummy"
+    return "dummy" if why else "native"
 
 
 def plant_of(env_id: str) -> str:
@@ -80,6 +121,8 @@ class TrainingTarget(Protocol):
 
     def build_vec_env(self, spec: dict[str, Any], run: Any, seed: int, n_envs: int, vec: str): ...
 
+    def native_refusal(self, spec: dict[str, Any], run: Any, n_envs: int) -> str | None: ...
+
     def build_evaluator(self, spec: dict[str, Any], run: Any): ...
 
     def make_env(self, spec: dict[str, Any], run: Any, scenario: str | None, training: bool): ...
@@ -103,13 +146,22 @@ class SingleAgentTarget:
 
         from train.envs import train_env_fn
 
+        if vec == "native":
+            from train.native import build_native_vec_env
+
+            return build_native_vec_env(spec, run, seed, n_envs)
         sub = vec == "subproc" and n_envs > 1
         fns = [train_env_fn(spec, run, i, seed, in_subprocess=sub) for i in range(n_envs)]
         if sub:
             return SubprocVecEnv(fns, start_method="forkserver")
-        if vec not in ("dummy", "subproc"):
-            raise ConfigError(f"--vec must be 'dummy' or 'subproc', got {vec!r}")
+        if vec not in VEC_MODES:
+            raise ConfigError(f"--vec must be one of {list(VEC_MODES)}, got {vec!r}")
         return DummyVecEnv(fns)
+
+    def native_refusal(self, spec: dict[str, Any], run: Any, n_envs: int) -> str | None:
+        from train.native import native_refusal
+
+        return native_refusal(spec, run, n_envs)
 
     def build_evaluator(self, spec: dict[str, Any], run: Any):
         from train.evaluation import Evaluator
@@ -146,6 +198,14 @@ class MultiAgentTarget:
         from train.multiagent import make_multiagent_vec_env
 
         return make_multiagent_vec_env(spec, run, seed, n_envs, vec)
+
+    def native_refusal(self, spec: dict[str, Any], run: Any, n_envs: int) -> str | None:
+        from train.multiagent import USV_RESIDUAL_ID
+        from train.native import native_refusal
+
+        if gym.spec(USV_RESIDUAL_ID).vector_entry_point is None:
+            return f"--vec native needs the vector env of {USV_RESIDUAL_ID}; use --vec dummy"
+        return native_refusal(spec, run, n_envs)
 
     def build_evaluator(self, spec: dict[str, Any], run: Any):
         from train.multiagent import MultiAgentEvaluator

@@ -53,6 +53,7 @@ from train.checks import (  # noqa: F401 - the value checks (re-exported)
     unit,
     variants,
 )
+from train.targets import VEC_MODES
 
 # SB3 policy aliases that fit the smc_gym envs (1-D Box observations; CnnPolicy needs images,
 # MultiInputPolicy a Dict space)
@@ -225,18 +226,20 @@ def check_args(args: Mapping[str, Any]) -> None:
         _algo_cls(str(args["algo"]))
     flags = {"timesteps": int_at_least(1, optional=True), "n_envs": int_at_least(1, optional=True),
              "threads": int_at_least(1, optional=True), "seed": int_at_least(0, optional=True),
-             "eval_freq": int_at_least(0, optional=True), "checkpoint_freq": int_at_least(0, optional=True)}
+             "eval_freq": int_at_least(0, optional=True), "checkpoint_freq": int_at_least(0, optional=True),
+             "keep_checkpoints": int_at_least(0, optional=True)}
     seed = args.get("seed")
     if _is_int(seed) and int(seed) > MAX_SEED:
         raise ConfigError(f"--seed {seed!r}: must be an integer in [0, {MAX_SEED}]")
     for name, check in flags.items():
         v = args.get(name)
         if v is not None and not (_is_int(v) and _ok(check, name, v)):
-            extra = " (0: only at the end)" if name in ("eval_freq", "checkpoint_freq") else ""
-            lo = 0 if name in ("seed", "eval_freq", "checkpoint_freq") else 1
+            extra = {"eval_freq": " (0: only at the end)", "checkpoint_freq": " (0: only at the end)",
+                     "keep_checkpoints": " (0: keep every checkpoint)"}.get(name, "")
+            lo = 0 if name in ("seed", "eval_freq", "checkpoint_freq", "keep_checkpoints") else 1
             raise ConfigError(f"--{name.replace('_', '-')} {v!r}: must be an integer >= {lo}{extra}")
-    if args.get("vec") is not None and args["vec"] not in ("dummy", "subproc"):
-        raise ConfigError(f"--vec {args['vec']!r}: must be one of ['dummy', 'subproc']")
+    if args.get("vec") is not None and args["vec"] not in VEC_MODES:
+        raise ConfigError(f"--vec {args['vec']!r}: must be one of {list(VEC_MODES)}")
 
 
 def check_base(base: str | None, spec: Mapping[str, Any]) -> None:
