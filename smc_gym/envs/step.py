@@ -148,6 +148,24 @@ class EpisodeStep:
         return self._last_obs.copy(), self._diverged_reward, True, False, info
 
 
+def set_autoreset_mode(env, mode) -> None:
+    """Give the vector env ``env`` the autoreset ``mode`` (an ``AutoresetMode`` or its value
+    ``"NextStep"``, ``"SameStep"``, ``"Disabled"``) and its own metadata dict holding it (never
+    the class dict, which every instance shares); a wrong value is a ``ValueError`` naming
+    ``env.env_id``."""
+    modes = gym.vector.AutoresetMode
+    if not isinstance(mode, modes):
+        try:
+            mode = modes(mode)
+        except (ValueError, TypeError):
+            raise ValueError(
+                f"{env.env_id}: autoreset_mode must be a gymnasium.vector.AutoresetMode or one of "
+                f"{[m.value for m in modes]}, got {mode!r}"
+            ) from None
+    env.autoreset_mode = mode
+    env.metadata = {**type(env).metadata, "autoreset_mode": mode}
+
+
 class BatchStep:
     """The protocol's control flow for a batch of N envs (``ARRAY``), written once, with
     Gymnasium 1.x's three autoreset modes (``self.autoreset_mode``, an
@@ -214,19 +232,8 @@ class BatchStep:
     _ended = None  # DISABLED: (terminated, truncated) handed out at the last call
 
     def _set_autoreset_mode(self, mode) -> None:
-        """Take ``mode`` (an ``AutoresetMode`` or its value ``"NextStep"``, ``"SameStep"``,
-        ``"Disabled"``) and give the instance its own metadata dict holding it."""
-        modes = gym.vector.AutoresetMode
-        if not isinstance(mode, modes):
-            try:
-                mode = modes(mode)
-            except (ValueError, TypeError):
-                raise ValueError(
-                    f"{self.env_id}: autoreset_mode must be a gymnasium.vector.AutoresetMode or one of "
-                    f"{[m.value for m in modes]}, got {mode!r}"
-                ) from None
-        self.autoreset_mode = mode
-        self.metadata = {**type(self).metadata, "autoreset_mode": mode}  # never the shared class dict
+        """Take ``mode`` (see :func:`set_autoreset_mode`)."""
+        set_autoreset_mode(self, mode)
 
     def _more_checks(self, x_new, extra, non_finite, beyond):
         return non_finite, beyond
@@ -278,9 +285,9 @@ class BatchStep:
         final_obs = np.full(self.num_envs, None, dtype=object)
         for i in np.flatnonzero(ended):  # only the envs that ended
             final_obs[i] = obs[i].copy()
-        final_info = self._masked_infos(infos, ended)
+        final_info = self.masked_infos(infos, ended)
         obs, reset_infos = self._reset_masked(ended)
-        infos = self._merge_infos(infos, reset_infos, ended)
+        infos = self.merge_infos(infos, reset_infos, ended)
         infos.update(final_obs=final_obs, _final_obs=ended, final_info=final_info, _final_info=ended.copy())
         return obs, infos
 
@@ -349,7 +356,7 @@ class BatchStep:
         return out
 
     @classmethod
-    def _masked_infos(cls, info: dict, rows: np.ndarray) -> dict:
+    def masked_infos(cls, info: dict, rows: np.ndarray) -> dict:
         """``info`` restricted to ``rows``: every key masked (``"_key"``), nested dicts too;
         keys no row holds are left out (Gymnasium's ``final_info``)."""
         out: dict = {}
@@ -359,12 +366,12 @@ class BatchStep:
             m = rows & cls._mask(info, key, rows.shape[0])
             if not m.any():
                 continue
-            out[key] = cls._masked_infos(value, m) if isinstance(value, dict) else cls._only(value, m)
+            out[key] = cls.masked_infos(value, m) if isinstance(value, dict) else cls._only(value, m)
             out[f"_{key}"] = m
         return out
 
     @classmethod
-    def _merge_infos(cls, a: dict, b: dict, rows: np.ndarray) -> dict:
+    def merge_infos(cls, a: dict, b: dict, rows: np.ndarray) -> dict:
         """Vector infos with the rows ``rows`` of ``b`` and the other rows of ``a``; a key is
         masked where its rows come from an info without it, unmasked keys stay unmasked."""
         out: dict = {}
@@ -377,7 +384,7 @@ class BatchStep:
                 continue
             va, vb = a.get(key), b.get(key)
             if isinstance(va, dict) or isinstance(vb, dict):
-                value = cls._merge_infos(va or {}, vb or {}, rows)
+                value = cls.merge_infos(va or {}, vb or {}, rows)
             elif key not in b:
                 value = cls._only(va, m)
             elif key not in a:

@@ -41,7 +41,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from smc_gym.envs.step import BatchStep
+from smc_gym.envs.step import BatchStep, set_autoreset_mode
 from smc_gym.wrappers.residual import (
     agent_observation,
     apply_residual,
@@ -52,8 +52,8 @@ from smc_gym.wrappers.residual import (
     residual_spaces,
 )
 
-_merge = BatchStep._merge_infos  # vector infos: rows from one, the others from another
-_masked = BatchStep._masked_infos  # vector infos restricted to rows (Gymnasium's final_info)
+_merge = BatchStep.merge_infos  # vector infos: rows from one, the others from another
+_masked = BatchStep.masked_infos  # vector infos restricted to rows (Gymnasium's final_info)
 
 
 class ResidualVectorSMC(VectorEnv):
@@ -109,7 +109,7 @@ class ResidualVectorSMC(VectorEnv):
                     f"{self.env_id}: base_policy needs reset(indices), act(obs) and act_rows(obs, rows) "
                     f"(a batched policy; see agents.residual_envs.RowPolicy); {type(base_policy).__name__} has no {name}()"
                 )
-        BatchStep._set_autoreset_mode(self, autoreset_mode)  # the vector envs' one rule for the mode
+        set_autoreset_mode(self, autoreset_mode)  # the vector envs' one rule for the mode
         self.env = env
         self.num_envs = N = int(env.num_envs)
         self.single_action_space, self.single_observation_space, self._low, self._high = residual_spaces(
