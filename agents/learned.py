@@ -22,6 +22,16 @@ Policies act on the PLAIN env's observation (``smc_gym/CartPole-v0``, ...):
 * ``rl``: maps the observation to the physical action (``low + (a + 1)(high - low)/2``).
 
 Actions are deterministic (the mean of the Gaussian / the actor's output).
+
+Seeds: an entry may ship several training seeds. Seed 0 is the folder above,
+``agents/trained/<plant>_<kind>/``, and keeps the name ``"<plant>/<kind>"`` (fixed before
+evaluation, never picked as the best on the test suite); seed k >= 1 is
+``agents/trained/<plant>_<kind>_s<k>/`` (same files). ``"<plant>/<kind>#k"`` loads seed k
+(``#0`` is the seed-0 folder, the very same weights as ``"<plant>/<kind>"``). The ``#k`` names
+are listed (:func:`shipped_policies`, so ``agents.list_policies`` and the leaderboard) only when
+the entry ships at least two seeds, and then for exactly the seeds whose folder holds a
+``policy.json`` and a ``policy.pth``; a ``#k`` whose folder is missing raises an
+:class:`~smc_gym.errors.UnknownPolicyError` naming that folder.
 """
 
 from __future__ import annotations
@@ -35,8 +45,9 @@ from typing import Any
 
 import numpy as np
 
+from agents.registry import seed_number, split_seed
 from agents.sb3_net import ACTIVATIONS, rebuild_policy  # noqa: F401 - ACTIVATIONS: the one table, re-exported
-from smc_gym.errors import ConfigError, check_keys
+from smc_gym.errors import ConfigError, UnknownPolicyError, check_keys
 from smc_gym.wrappers.residual import HeldResidual
 
 TRAINED_DIR = Path(__file__).resolve().parent / "trained"
@@ -201,14 +212,30 @@ class RLPolicy:
         return self.act(obs)
 
 
+def seed_folder(plant: str, kind: str, seed: int = 0) -> Path:
+    """Folder of seed ``seed`` of a shipped entry: ``<plant>_<kind>/`` for 0, ``<plant>_<kind>_s<k>/`` else."""
+    return TRAINED_DIR / (f"{plant}_{kind}" if seed == 0 else f"{plant}_{kind}_s{seed}")
+
+
+def _shipped(folder: Path) -> bool:
+    return (folder / "policy.json").exists() and (folder / "policy.pth").exists()
+
+
+def shipped_seeds(plant: str, kind: str) -> list[int]:
+    """The seeds of ``<plant>/<kind>`` whose folder holds a model, ascending (``[]``: not shipped)."""
+    seeds = [0] if _shipped(seed_folder(plant, kind)) else []
+    prefix = f"{plant}_{kind}_s"
+    if TRAINED_DIR.is_dir():
+        for d in TRAINED_DIR.iterdir():
+            k = seed_number(d.name[len(prefix):]) if d.name.startswith(prefix) else None
+            if k is not None and k > 0 and _shipped(d):
+                seeds.append(k)
+    return sorted(seeds)
+
+
 def shipped_folders(plant: str) -> dict[str, Path]:
-    """{kind: folder} of the models shipped for ``plant`` (``agents/trained/<plant>_<kind>/``)."""
-    out = {}
-    for kind in KINDS:
-        d = TRAINED_DIR / f"{plant}_{kind}"
-        if (d / "policy.json").exists() and (d / "policy.pth").exists():
-            out[kind] = d
-    return out
+    """{kind: folder} of the models shipped for ``plant`` (seed 0, ``agents/trained/<plant>_<kind>/``)."""
+    return {kind: seed_folder(plant, kind) for kind in KINDS if _shipped(seed_folder(plant, kind))}
 
 
 def _factory(kind: str, folder: Path) -> Callable[..., Any]:
@@ -223,5 +250,30 @@ def _factory(kind: str, folder: Path) -> Callable[..., Any]:
 
 
 def shipped_policies(plant: str) -> dict[str, Callable[..., Any]]:
-    """{"residual": factory, "rl": factory} for the models shipped for ``plant`` (may be empty)."""
-    return {kind: _factory(kind, folder) for kind, folder in shipped_folders(plant).items()}
+    """{"residual": factory, "rl": factory} for the models shipped for ``plant`` (may be empty),
+    plus ``"<kind>#k"`` for each shipped seed k of an entry that ships at least two seeds."""
+    out = {kind: _factory(kind, folder) for kind, folder in shipped_folders(plant).items()}
+    for kind in KINDS:
+        seeds = shipped_seeds(plant, kind)
+        if len(seeds) >= 2:
+            out.update({f"{kind}#{k}": _factory(kind, seed_folder(plant, kind, k)) for k in seeds})
+    return out
+
+
+def resolve_seed(plant: str, ctrl: str) -> Callable[..., Any] | None:
+    """Factory of ``"<kind>#k"`` for ``plant`` (listed or not: ``#0`` of a one-seed entry);
+    None when ``ctrl`` is not a shipped kind's seed name; an UnknownPolicyError naming the
+    missing folder when seed k is not shipped (a malformed suffix raises in split_seed)."""
+    kind, k = split_seed(ctrl)
+    if kind not in KINDS or k is None:
+        return None
+    folder = seed_folder(plant, kind, k)
+    if not _shipped(folder):
+        raise UnknownPolicyError(
+            f"policy '{plant}/{ctrl}': seed {k} of '{plant}/{kind}' is not shipped: {folder} has no policy.json "
+            f"and policy.pth; shipped seeds: {shipped_seeds(plant, kind)} (seed 0 is {seed_folder(plant, kind).name}/, "
+            f"seed k >= 1 is {plant}_{kind}_s<k>/)")
+    return _factory(kind, folder)
+
+
+shipped_policies.resolve = resolve_seed  # type: ignore[attr-defined] - read by agents.registry.make_policy

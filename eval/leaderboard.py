@@ -16,6 +16,21 @@ ordered by (success rate, descending; score, ascending); equal keys share a rank
 not ranked: its row says ``failed`` with the first error message, its other numbers are over
 the episodes that completed.
 
+Confidence intervals (issue #19): every ranked row carries the 95 % confidence interval of its
+score (``score_ci_lo``, ``score_ci_hi``), a stratified bootstrap (:mod:`eval.stats`, fixed seed
+and 2000 resamples) over its units, stratified by scenario: the episodes of an SMC baseline or a
+one-seed entry, the seed x episode units of a seed group; each (scenario, entry) cell with >= 2
+episodes has the interval of its mean primary metric (``stats[primary]["ci_lo"/"ci_hi"]``).
+Ranked rows whose intervals overlap with the row ranked just above them, at the same success
+rate, share a ``separable_group`` and are marked ``not_separable`` (:func:`_separability`).
+
+Seed groups: when the planner finds two or more seed entries ``<name>#k`` of one entry
+(:func:`eval.planning.seed_groups`), it runs the seed entries, and ``<name>`` is ranked as one
+row computed over every seed x episode unit of its seeds (per scenario: the pooled mean, i.e.
+with equal episode counts the mean over seeds; score: the mean over scenarios); the ``<name>#k``
+rows follow the ranked and failed rows, unranked, with ``seed_of``. With one seed (all shipped
+entries today) the entry is run under ``<name>`` and nothing of the above changes.
+
 Inputs are checked before any episode runs (:func:`validate_config`, :func:`check_out`,
 :func:`probe_user_entry`): a bad argument, an ``--out`` that cannot be written or a user
 checkpoint that cannot act in its env raises :class:`InvalidArgument` naming it. A run that
@@ -74,6 +89,7 @@ from eval.planning import (  # noqa: F401 - re-exported
     validate_config,
 )
 from eval.protocol import PROTOCOLS, EnvProtocol
+from eval.stats import stratified_bootstrap_ci
 
 
 # ------------------------------------------------------------------------------ running
@@ -182,9 +198,29 @@ def _stats(vals: list[float]) -> dict:
         return {"mean": float(np.mean(a)), "std": std, "min": float(np.min(a)), "max": float(np.max(a)), "n": int(a.size)}
 
 
+def _interval(values_by_stratum: dict[str, list[float]]) -> dict:
+    """``{"ci_lo", "ci_hi"}``: the 95 % stratified bootstrap confidence interval of the mean of
+    means (:func:`eval.stats.stratified_bootstrap_ci`, fixed seed and resample count)."""
+    ci = stratified_bootstrap_ci(values_by_stratum)
+    return {"ci_lo": ci.low, "ci_hi": ci.high}
+
+
+def _summary(p: EnvProtocol, eps: list[dict]) -> dict:
+    """One (scenario, entry) cell: counts, first error, per-metric stats over the ok episodes
+    (the primary metric with its 95 % confidence interval over them when there are >= 2)."""
+    ok = [e for e in eps if e["status"] == "ok"]
+    stats = {m: _stats([e["metrics"][m] for e in ok if e["metrics"].get(m) is not None]) for m in metric_names(p)}
+    prim = [float(e["metrics"][p.primary]) for e in ok if e["metrics"].get(p.primary) is not None]
+    if len(prim) >= 2 and not any(math.isnan(v) for v in prim):
+        stats[p.primary].update(_interval({"episodes": prim}))
+    errors = [e["error"] for e in eps if e["status"] != "ok"]
+    return {"n_episodes": len(eps), "n_ok": len(ok), "n_errors": len(errors),
+            "n_success": int(sum(e["metrics"].get("success", 0.0) for e in ok)),
+            "error": errors[0] if errors else "", "stats": stats, "episodes": eps}
+
+
 def aggregate(plans: list[EnvPlan], tasks: list[EpisodeTask], results: dict[str, dict]) -> dict:
     """The leaderboard as plain data (see :mod:`eval.report` for its layout)."""
-    by_key = {t.key(): t for t in tasks}
     envs: dict[str, Any] = {}
     for plan in plans:
         p = plan.proto
@@ -194,6 +230,8 @@ def aggregate(plans: list[EnvPlan], tasks: list[EpisodeTask], results: dict[str,
             "units": metric_units(p), "metrics": metric_names(p), "entries": list(plan.entries), "suites": {},
             "traces": {},
         }
+        if plan.groups:
+            env_out["seed_groups"] = {b: list(v) for b, v in plan.groups.items()}
         envs[p.env_id] = env_out
         if plan.status != "ok":
             continue
@@ -207,7 +245,8 @@ def aggregate(plans: list[EnvPlan], tasks: list[EpisodeTask], results: dict[str,
                 sc_out = {"version": plan.scenario_versions[s], "seeds": plan.seeds[(suite, s)],
                           "stochastic": plan.stochastic[s], "entries": {}}
                 s_out["scenarios"][s] = sc_out
-                for entry in plan.entries:
+                cells: dict[str, dict] = {}
+                for entry in (e for e in plan.entries if e not in plan.groups):
                     eps = []
                     for t in sorted((t for t in tasks if t.env_id == p.env_id and t.suite == suite
                                      and t.scenario == s and t.entry == entry), key=lambda t: t.seed):
@@ -218,21 +257,31 @@ def aggregate(plans: list[EnvPlan], tasks: list[EpisodeTask], results: dict[str,
                                     "metrics": r.get("metrics", {})})
                         if r.get("trace") is not None:
                             env_out["traces"][entry] = {"scenario": s, "seed": t.seed, **r["trace"]}
-                    ok = [e for e in eps if e["status"] == "ok"]
-                    stats = {m: _stats([e["metrics"][m] for e in ok if e["metrics"].get(m) is not None])
-                             for m in metric_names(p)}
-                    errors = [e["error"] for e in eps if e["status"] != "ok"]
-                    sc_out["entries"][entry] = {
-                        "n_episodes": len(eps), "n_ok": len(ok), "n_errors": len(errors),
-                        "n_success": int(sum(e["metrics"].get("success", 0.0) for e in ok)),
-                        "error": errors[0] if errors else "", "stats": stats, "episodes": eps,
-                    }
-            s_out["ranking"] = rank(p, s_out, plan.entries)
-    _ = by_key
+                    cells[entry] = _summary(p, eps)
+                for base, seeds in plan.groups.items():  # over every seed x episode unit of its seeds
+                    cells[base] = {**_summary(p, [e for k in seeds for e in cells[k]["episodes"]]),
+                                   "episodes": [], "seed_entries": list(seeds)}
+                sc_out["entries"] = {e: cells[e] for e in plan.entries}
+            s_out["ranking"] = rank(p, s_out, plan.entries, plan.groups)
     return envs
 
 
-def rank(p: EnvProtocol, s_out: dict, entries: list[str]) -> list[dict]:
+def _units(p: EnvProtocol, s_out: dict, entry: str, groups: dict[str, list[str]]) -> dict[str, list[float]]:
+    """Per scenario, the primary metric of the ok units (episodes; seed x episode for a group)."""
+    out = {}
+    for s, sc in s_out["scenarios"].items():
+        eps = [e for k in groups.get(entry, [entry]) for e in sc["entries"][k]["episodes"]]
+        out[s] = [float(e["metrics"][p.primary]) for e in eps
+                  if e["status"] == "ok" and e["metrics"].get(p.primary) is not None]
+    return out
+
+
+def rank(p: EnvProtocol, s_out: dict, entries: list[str], groups: dict[str, list[str]] | None = None) -> list[dict]:
+    """Ranked rows (module docstring), each ranked row with its score's 95 % confidence
+    interval (``score_ci_lo``, ``score_ci_hi``) and its separability group; then the unranked
+    ones; then a seed group's per-seed rows (``seed_of``: the group's name; never ranked)."""
+    groups = groups or {}
+    seed_rows = {k: b for b, ks in groups.items() for k in ks}
     rows = []
     for entry in entries:
         per = {s: sc["entries"][entry] for s, sc in s_out["scenarios"].items()}
@@ -247,24 +296,51 @@ def rank(p: EnvProtocol, s_out: dict, entries: list[str]) -> list[dict]:
                      "per_scenario": {s: v["stats"][p.primary]["mean"] for s, v in per.items()}})
     ok = [r for r in rows if r["n_errors"] == 0 and r["score"] is not None and not math.isnan(r["score"])]
     bad = [r for r in rows if r not in ok]
+    for r in ok:
+        u = _units(p, s_out, r["entry"], groups)
+        ci = _interval(u) if all(u.values()) else {"ci_lo": None, "ci_hi": None}
+        r["score_ci_lo"], r["score_ci_hi"] = ci["ci_lo"], ci["ci_hi"]
+    seeds = sorted((r for r in ok + bad if r["entry"] in seed_rows), key=lambda r: r["entry"])
+    ok = [r for r in ok if r["entry"] not in seed_rows]
+    bad = [r for r in bad if r["entry"] not in seed_rows]
     ok.sort(key=lambda r: (-r["success_rate"], r["score"], r["entry"]))
     prev, prev_rank = None, 0
     for i, r in enumerate(ok):
         k = (r["success_rate"], r["score"])
         r["rank"] = prev_rank if k == prev else i + 1
         prev, prev_rank = k, r["rank"]
-    for r in ok:
-        r["tie"] = sum(1 for q in ok if q["rank"] == r["rank"]) > 1
-        if r["error"] == "" and r["n_success"] < r["n_episodes"]:
+    _separability(ok)
+    for r in ok + seeds:
+        r["tie"] = r in ok and sum(1 for q in ok if q["rank"] == r["rank"]) > 1
+        if r["error"] == "" and r["n_errors"] == 0 and r["n_success"] < r["n_episodes"]:
             r["status"] = f"unsuccessful in {r['n_episodes'] - r['n_success']}/{r['n_episodes']} episodes (terminated or diverged)"
-        else:
+        elif r["n_errors"] == 0 and r["score"] is not None:
             r["status"] = "ok"
     bad.sort(key=lambda r: r["entry"])
-    for r in bad:
+    for r in bad + [r for r in seeds if "status" not in r]:
         r["rank"] = None
         r["tie"] = False
         r["status"] = f"failed ({r['n_errors']}/{r['n_episodes']} episodes): {r['error'] or 'no score'}"
-    return ok + bad
+    for r in seeds:
+        r["rank"], r["tie"], r["seed_of"] = None, False, seed_rows[r["entry"]]
+    return ok + bad + seeds
+
+
+def _separability(ok: list[dict]) -> None:
+    """``separable_group`` (1, 2, ... down the ranking) and ``not_separable`` on ranked rows:
+    a row joins the group of the row ranked just above it when both have the same success rate
+    and their score confidence intervals overlap (closed intervals; a row without an interval
+    overlaps nothing); ``not_separable`` is true for the rows of a group of two or more."""
+    group = 0
+    for i, r in enumerate(ok):
+        q = ok[i - 1] if i else None
+        joined = (q is not None and q["success_rate"] == r["success_rate"]
+                  and None not in (q["score_ci_lo"], q["score_ci_hi"], r["score_ci_lo"], r["score_ci_hi"])
+                  and r["score_ci_lo"] <= q["score_ci_hi"] and q["score_ci_lo"] <= r["score_ci_hi"])
+        group += 0 if joined else 1
+        r["separable_group"] = group
+    for r in ok:
+        r["not_separable"] = sum(1 for q in ok if q["separable_group"] == r["separable_group"]) > 1
 
 
 # ------------------------------------------------------------------------------- driver

@@ -98,6 +98,9 @@ class EnvPlan:
     seeds: dict[tuple[str, str], list[int]]  # (suite, scenario) -> seeds
     duration: float | None
     stochastic: dict[str, bool]
+    # seed groups: {base: [base#k, ...]} (:func:`seed_groups`); a base is a row of the
+    # leaderboard computed over its seeds' episodes, never run itself
+    groups: dict[str, list[str]] = field(default_factory=dict)
 
 
 def _select_envs(envs: list[str] | None) -> list[EnvProtocol]:
@@ -200,6 +203,33 @@ def check_out(out: str | os.PathLike, plots: bool = True) -> Path:
     return out
 
 
+def seed_groups(names: list[str]) -> dict[str, list[str]]:
+    """``{base: [base#k, ...]}`` (ascending k) for every ``base`` that at least two of ``names``
+    share as seed entries (``agents.registry.seed_of``); one seed name alone forms no group."""
+    from agents.registry import seed_of
+
+    by: dict[str, list[tuple[int, str]]] = {}
+    for n in names:
+        got = seed_of(n)
+        if got is not None:
+            by.setdefault(got[0], []).append((got[1], n))
+    return {b: [n for _, n in sorted(v)] for b, v in by.items() if len(v) >= 2}
+
+
+def _with_groups(names: list[str], groups: dict[str, list[str]]) -> list[str]:
+    """``names`` in order, each group's base once, before its first seed entry."""
+    from agents.registry import seed_of
+
+    out: list[str] = []
+    for n in names:
+        got = seed_of(n)
+        if got is not None and got[0] in groups and got[0] not in out:
+            out.append(got[0])
+        if n not in out:
+            out.append(n)
+    return out
+
+
 def _probe_env(proto: EnvProtocol, scenario: str) -> tuple[bool, str]:
     """(stochastic?, error) for a scenario: builds the env once (cheap) to read noise_dim."""
     import gymnasium as gym
@@ -246,6 +276,12 @@ def plan_env(proto: EnvProtocol, cfg: LeaderboardConfig, user_entries: list) -> 
             if ue.spec.env_id == proto.env_id:
                 plan.entries.append(ue.name)
                 plan.entry_sources[ue.name] = ue.source()
+        # an entry with several seeds: its seed entries are run, its base row (= seed 0's name)
+        # is computed over them (eval.leaderboard.aggregate); with one seed nothing changes
+        plan.groups = seed_groups(plan.entries)
+        plan.entries = _with_groups(plan.entries, plan.groups)
+        for base, seeds in plan.groups.items():
+            plan.entry_sources[base] = {"kind": "seed group", "seeds": list(seeds)}
     except Exception as exc:  # noqa: BLE001 - an env that is not importable is reported, not fatal
         plan.status = f"unavailable: {type(exc).__name__}: {' '.join(str(exc).split())[:300]}"
     return plan
@@ -291,7 +327,7 @@ def plan_tasks(plans: list[EnvPlan], fingerprint: dict) -> list[EpisodeTask]:
         p = plan.proto
         for suite, scens in plan.scenarios.items():
             for s in scens:
-                for entry in plan.entries:
+                for entry in (e for e in plan.entries if e not in plan.groups):
                     for j, seed in enumerate(plan.seeds[(suite, s)]):
                         tasks.append(EpisodeTask(
                             env_id=p.env_id, suite=suite, suite_version=p.suite_version(suite), scenario=s,

@@ -9,6 +9,11 @@
   per env and suite the ranking table and per scenario the metrics tables.
 * ``leaderboard.json``: the header and everything aggregated, with every episode's metrics.
 
+An entry with several training seeds (a seed group, :mod:`eval.leaderboard`) has its grouped row
+``<name>`` (ranked) and its per-seed rows ``<name>#k`` (unranked, status from their own episodes)
+in all three files; the csv keeps its columns (the confidence intervals are in the md and json
+only, so the csv of entries without seed groups is byte-identical to before).
+
 Floats are written with 10 significant digits in csv/json (``inf`` as the string "inf"),
 4 in the md tables. Entries are always named by their registry name (or ``--policy`` NAME).
 """
@@ -23,6 +28,7 @@ from pathlib import Path
 from typing import Any
 
 from eval.protocol import HELDOUT_SEED_BASE, PAPER_SEED_BASE, TRAINING_SEED_RANGE
+from eval.stats import LEVEL, N_RESAMPLES, SEED
 from smc_gym import atomic
 
 CSV_FIELDS = (
@@ -144,6 +150,16 @@ def protocol_facts(header: dict) -> dict:
         },
         "ranking": "per env and suite: score = mean over scenarios of the per-scenario mean primary metric; "
                    "order by success rate (desc) then score (asc); equal keys tie; entries with errors not ranked",
+        "confidence_interval": {
+            "level": LEVEL, "method": "percentile bootstrap (inverted empirical CDF), stratified by scenario "
+            "(Agarwal et al. 2021, rliable); units: episodes, or seed x episode for a seed group",
+            "statistic": "score: mean over scenarios of the per-scenario mean; per scenario: the mean",
+            "n_resamples": N_RESAMPLES, "rng_seed": SEED,
+            "not_separable": "a ranked row whose score confidence interval overlaps that of the row ranked just above "
+                             "it, at the same success rate, joins its separable_group",
+        },
+        "seed_entries": "'<name>#k' is training seed k of a learned entry ('<name>' = seed 0); with >= 2 seeds "
+                        "'<name>' is ranked over all seed x episode units and the '#k' rows are listed unranked",
     }
 
 
@@ -176,7 +192,13 @@ def md_text(header: dict, envs: dict) -> str:
           "stochastic ones on the first N seeds of the suite's list. Ranking per env and suite: score = mean over "
           "the suite's scenarios of each scenario's mean primary metric (lower is better); order by success rate, "
           "then score; equal keys share a rank (marked `=`); an entry with an episode that raised or gave NaN is "
-          "not ranked and shows its error. `mean ± std` over episodes; `[min, max]` for the primary metric.", ""]
+          "not ranked and shows its error. `mean ± std` over episodes; `[min, max]` for the primary metric.", "",
+          f"Confidence interval: the {LEVEL:.0%} confidence interval of the score, a percentile bootstrap over the "
+          "entry's episodes (seed x episode for an entry with several training seeds), resampled within each "
+          f"scenario ({N_RESAMPLES} resamples, random seed {SEED}: the same interval on every run); a scenario run "
+          "once contributes no spread. An entry whose confidence interval overlaps that of the entry ranked just above "
+          "it, at the same success rate, is *not separable* from it: the column names the group of such entries. "
+          "Rows `<name>#k` are the training seeds of `<name>` (unranked; `<name>` is ranked over all of them).", ""]
     for env_id in envs:
         e = envs[env_id]
         L += [f"## {e['title']} (`{env_id}`)", ""]
@@ -195,11 +217,13 @@ def md_text(header: dict, envs: dict) -> str:
             if s["missing_scenarios"]:
                 L.append(f"- not yet available: {', '.join(s['missing_scenarios'])}")
             L.append("")
-            hdr = ["rank", "entry", f"score ({e['primary_unit']})"] + [f"`{n}`" for n in scen_names] + ["success", "status"]
+            hdr = (["rank", "entry", f"score ({e['primary_unit']})", "95 % confidence interval", "separability"]
+                   + [f"`{n}`" for n in scen_names] + ["success", "status"])
             L += ["| " + " | ".join(hdr) + " |", "|" + " --- |" * len(hdr)]
             for r in s["ranking"]:
                 rk = "-" if r["rank"] is None else (f"{r['rank']}=" if r["tie"] else str(r["rank"]))
-                cells = [rk, f"`{r['entry']}`", _md(r["score"])]
+                rk = "seed" if r.get("seed_of") else rk
+                cells = [rk, f"`{r['entry']}`", _md(r["score"]), _interval_md(r), _separable_md(r)]
                 cells += [_md(r["per_scenario"].get(n)) for n in scen_names]
                 cells += [f"{r['n_success']}/{r['n_episodes']}", _esc(r["status"])]
                 L.append("| " + " | ".join(cells) + " |")
@@ -225,6 +249,17 @@ def md_text(header: dict, envs: dict) -> str:
                 if errs:
                     L.append("")
     return "\n".join(L).rstrip() + "\n"
+
+
+def _interval_md(r: dict) -> str:
+    lo, hi = r.get("score_ci_lo"), r.get("score_ci_hi")
+    return "-" if lo is None or hi is None else f"[{_md(lo)}, {_md(hi)}]"
+
+
+def _separable_md(r: dict) -> str:
+    if r.get("separable_group") is None:
+        return "-"
+    return f"not separable (group {r['separable_group']})" if r.get("not_separable") else "separable"
 
 
 def _is_paper(m: str, e: dict) -> bool:
