@@ -5,20 +5,28 @@
 :mod:`agents.checkpoint` (no code runs, bounded memory), its network rebuilt by
 :mod:`agents.sb3_net`; ``eval.checkpoints`` re-exports all of it for the leaderboard
 (``smc-eval leaderboard --policy NAME=PATH[:ENV_ID]``, PATH a zip or a run folder).
+``load_run(run, env, step=N)`` loads checkpoint N (``checkpoints/step_<N>/``) of a run with its
+own normalisation statistics, as the learning curves (:mod:`eval.curves`) score it.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import io
 import os
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from agents.checkpoint import (
+    MAX_FILE_BYTES,
     CheckpointSpec,
     UnsafeCheckpointError,
+    _read_file,
     file_sha256,
+    load_json,
     read_checkpoint,
     read_sidecar,
     resolve_spec,
@@ -28,6 +36,8 @@ from agents.sb3_net import infer_algo, infer_net_arch, rebuild_policy
 from smc_gym.wrappers.residual import HeldResidual
 
 RUN_MODEL_FILES = ("best_model.zip", "model.zip")  # in a run folder, in this order of preference
+CKPT_DIR = "checkpoints"  # train.checkpoint's folder of step_<N>/ checkpoints
+VECNORMALIZE_KEYS = ("vn_obs_mean", "vn_obs_var", "vn_clip_obs", "vn_epsilon")  # in a checkpoint's arrays.npz
 
 
 def agent_spaces(spec: CheckpointSpec, env):
@@ -218,7 +228,82 @@ def resolve_user_entry(arg: str, check: bool = True) -> UserEntry:
     return UserEntry(name, os.path.abspath(zip_path), sha, side_sha, spec)
 
 
-def load_run(run: str | os.PathLike, env: Any, env_id: str | None = None) -> CheckpointPolicy:
+# ------------------------------------------------------------------------------ checkpoints of a run
+def run_steps(run: str | os.PathLike) -> list[int]:
+    """The agent steps of a run folder's complete checkpoints, ascending: the folders
+    ``checkpoints/step_<N>/`` holding ``state.json`` (train.checkpoint writes it last)."""
+    out = []
+    for d in (Path(run) / CKPT_DIR).glob("step_*"):
+        name = d.name[len("step_"):]
+        if name.isdigit() and d.is_dir() and (d / "state.json").is_file():
+            out.append(int(name))
+    return sorted(out)
+
+
+def checkpoint_norm(ckpt: str | os.PathLike) -> dict[str, Any] | None:
+    """The VecNormalize statistics (``obs_mean``, ``obs_var``, ``clip_obs``, ``epsilon``) saved in a
+    checkpoint folder's ``arrays.npz``, None if it holds none; read with ``allow_pickle=False``,
+    every array of it, so that a pickle anywhere in the file refuses the checkpoint."""
+    path = os.path.join(os.fspath(ckpt), "arrays.npz")
+    raw = _read_file(path, MAX_FILE_BYTES, "checkpoint arrays")
+    try:
+        with np.load(io.BytesIO(raw), allow_pickle=False) as z:
+            a = {k: z[k] for k in z.files}
+    except Exception as exc:  # noqa: BLE001 - np.load refuses pickles and object arrays
+        raise UnsafeCheckpointError(f"{path}: not a plain .npz of numeric arrays ({type(exc).__name__}); refused, "
+                                    f"nothing was executed") from exc
+    bad = sorted(k for k, v in a.items() if v.dtype.kind not in "biuf")
+    if bad:
+        raise UnsafeCheckpointError(f"{path}: arrays {bad} are not numeric; refused")
+    if not all(k in a for k in VECNORMALIZE_KEYS):
+        return None
+    return {"obs_mean": tuple(float(x) for x in a["vn_obs_mean"].ravel()),
+            "obs_var": tuple(float(x) for x in a["vn_obs_var"].ravel()),
+            "clip_obs": float(a["vn_clip_obs"]), "epsilon": float(a["vn_epsilon"])}
+
+
+def run_spec(run: str | os.PathLike, env_id: str | None = None) -> CheckpointSpec:
+    """How a finished run folder's policy acts: the spec of its ``model.zip.json`` sidecar (else
+    ``best_model.zip.json``; they differ only in their normalisation statistics)."""
+    d = Path(run)
+    zips = [d / n for n in reversed(RUN_MODEL_FILES) if (d / n).is_file()]  # model.zip's sidecar first
+    if not zips:
+        raise FileNotFoundError(f"{d}: no model.zip (the run has not finished: resume it with smc-train --resume)")
+    sidecar, _ = read_sidecar(zips[0])
+    return resolve_spec(env_id, sidecar, f"run {d}", sidecar_path(zips[0]))
+
+
+def checkpoint_spec(run: str | os.PathLike, step: int, env_id: str | None = None) -> tuple[str, CheckpointSpec]:
+    """(``model.zip`` of checkpoint ``step``, its spec) of a run folder: the spec of the run's
+    sidecar (``model.zip.json``, else ``best_model.zip.json``) with the checkpoint's own
+    VecNormalize statistics when the run normalised its observations (its sidecar has
+    ``obs_mean``). A missing step: :class:`FileNotFoundError` listing the available ones."""
+    d = Path(run)
+    where = f"{d} step {step!r}"
+    if isinstance(step, bool) or not isinstance(step, (int, np.integer)) or step < 0:
+        raise TypeError(f"{where}: step must be an integer >= 0 (agent steps of a checkpoint), got {step!r}")
+    if not d.is_dir():
+        raise FileNotFoundError(f"{where}: step= needs an smc-train run folder (checkpoints/step_<N>/); got {str(d)!r}")
+    ck = d / CKPT_DIR / f"step_{int(step):012d}"
+    if int(step) not in run_steps(d):
+        raise FileNotFoundError(f"{where}: no complete checkpoint {ck}; available steps: {run_steps(d)} "
+                                f"(smc-train --keep-checkpoints 0 keeps every one)")
+    state = load_json(_read_file(str(ck / "state.json"), MAX_FILE_BYTES, "checkpoint state"),
+                      str(ck / "state.json"), MAX_FILE_BYTES)
+    got = state.get("num_timesteps") if isinstance(state, dict) else None
+    if got != int(step):
+        raise UnsafeCheckpointError(f"{ck / 'state.json'}: num_timesteps {got!r} differs from the folder's step {step}")
+    spec = run_spec(d, env_id)
+    norm = checkpoint_norm(ck)
+    if spec.obs_mean is not None:
+        if norm is None:
+            raise UnsafeCheckpointError(f"{ck / 'arrays.npz'}: the run normalised its observations but the checkpoint "
+                                        f"holds no VecNormalize statistics ({', '.join(VECNORMALIZE_KEYS)})")
+        spec = dataclasses.replace(spec, **norm)
+    return str(ck / "model.zip"), spec
+
+
+def load_run(run: str | os.PathLike, env: Any, env_id: str | None = None, step: int | None = None) -> CheckpointPolicy:
     """A trained run as a policy on the PLAIN env: ``policy.reset()``, ``policy.act(obs)``.
 
     ``run``: an ``smc-train`` run folder (its ``best_model.zip`` if present, else
@@ -226,17 +311,23 @@ def load_run(run: str | os.PathLike, env: Any, env_id: str | None = None) -> Che
     (``<zip>.json``, keys in :mod:`agents.checkpoint`) says the env (``env_id``, a residual
     id included), the observation entries, the normalisation and the residual base, all run
     inside the policy. ``env``: the plain env (``smc_gym/CartPole-v0`` for a
-    ``CartPoleResidual-v0`` run); ``env_id``: the trained id when the sidecar lacks it.
-    Nothing in the zip is unpickled::
+    ``CartPoleResidual-v0`` run); ``env_id``: the trained id when the sidecar lacks it;
+    ``step``: the checkpoint of that many agent steps (``checkpoints/step_<N>/``, a run folder
+    only) with its own normalisation statistics (:func:`checkpoint_spec`; :func:`run_steps`
+    lists them). Nothing in the zip is unpickled::
 
         env = gym.make("smc_gym/CartPole-v0")
         pol = agents.load_run("runs/cartpole_residual", env)
         obs, _ = env.reset(seed=1000); pol.reset(); obs, *_ = env.step(pol.act(obs))
+        first = agents.load_run("runs/cartpole_residual", env, step=0)  # needs --keep-checkpoints 0
     """
-    zip_path = run_checkpoint(run)
-    sidecar, _ = read_sidecar(zip_path)
-    where = f"load_run({os.fspath(run)!r})"
-    spec = resolve_spec(env_id, sidecar, where, sidecar_path(zip_path))
+    where = f"load_run({os.fspath(run)!r})" if step is None else f"load_run({os.fspath(run)!r}, step={step!r})"
+    if step is None:
+        zip_path = run_checkpoint(run)
+        sidecar, _ = read_sidecar(zip_path)
+        spec = resolve_spec(env_id, sidecar, where, sidecar_path(zip_path))
+    else:
+        zip_path, spec = checkpoint_spec(run, step, env_id)
     got = getattr(getattr(env, "spec", None), "id", None)
     if got is not None and got != spec.env_id:
         raise ValueError(f"{where}: the run was trained on {spec.trained_env_id} and acts on the plain env "

@@ -1,7 +1,9 @@
 """Thin CLI: ``smc-eval leaderboard [options]`` parses a dataclass of arguments and calls
 :func:`eval.leaderboard.run_leaderboard`, then prints the ranking tables (rich);
 ``smc-eval site --out DIR`` rebuilds ``DIR/index.html`` (:func:`eval.site.write_site`) from an
-existing results folder without running any episode."""
+existing results folder without running any episode; ``smc-eval curves --runs RUN_DIR ...``
+scores every checkpoint of smc-train runs into learning curves (:func:`eval.curves.main`, its own
+flags: ``smc-eval curves --help``; docs/curves.md)."""
 
 from __future__ import annotations
 
@@ -75,6 +77,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "folder, without running episodes")
     st.add_argument("--out", default="results/leaderboard", help="results folder written by `smc-eval leaderboard` "
                     "(default: results/leaderboard)")
+    # parsed by eval.curves itself (main dispatches before this parser): listed here for --help
+    sub.add_parser("curves", add_help=False, help="learning curves: score every checkpoint of smc-train runs on "
+                   "held-out seeds (smc-eval curves --help)")
     return p
 
 
@@ -135,6 +140,11 @@ def site_main(out: str) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    if argv[:1] == ["curves"]:  # smc-eval curves --runs RUN_DIR ... (eval.curves' own flags)
+        from eval.curves import main as curves_main
+
+        return curves_main(argv[1:], prog="smc-eval curves")
     ns = build_parser().parse_args(argv)
     if ns.command == "site":
         return site_main(ns.out)
