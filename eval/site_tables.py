@@ -26,11 +26,16 @@ from eval.site_common import (
 _split_label = split_label
 
 
-def _cell(v: float | None, ci: float | None = None, n: int = 0, extra_cls: str = "", title: str = "") -> str:
+def _cell(v: float | None, ci: float | None = None, n: int = 0, extra_cls: str = "", title: str = "",
+          interval: tuple[float, float] | None = None) -> str:
     sv = "" if v is None or math.isnan(v) else ("Infinity" if v == math.inf else repr(float(v)))
     txt = fmt(v)
     tip = title
-    if ci is not None and v is not None and math.isfinite(v):
+    if interval is not None and v is not None and math.isfinite(v):
+        lo, hi = interval  # a bootstrap interval (eval.stats): not symmetric about the mean
+        txt += f' <span class="ci">[{fmt(lo, 2)}, {fmt(hi, 2)}]</span>'
+        tip = tip or f"mean {fmt_plain(v, 6)}, 95% bootstrap confidence interval [{fmt_plain(lo, 6)}, {fmt_plain(hi, 6)}]"
+    elif ci is not None and v is not None and math.isfinite(v):
         txt += f' <span class="ci">± {fmt(ci, 2)}</span>'
         tip = tip or f"mean {fmt_plain(v, 6)}, 95% CI [{fmt_plain(v - ci, 6)}, {fmt_plain(v + ci, 6)}], n = {n}"
     elif n > 1 and not tip:
@@ -177,7 +182,15 @@ def ranking_table(env: dict, suite: str, s: dict, kinds: dict[str, str], tid: st
     for r in s.get("ranking", []):
         entry = r["entry"]
         per = [s["scenarios"][sc]["entries"].get(entry, {}).get("stats", {}) for sc in scen]
-        cells = [_cell(num(r.get("score")), *_score_ci(per, primary))]
+        lo, hi = num(r.get("score_ci_lo")), num(r.get("score_ci_hi"))
+        if lo is not None and hi is not None and hi > lo:  # the leaderboard's stratified bootstrap
+            cells = [_cell(num(r.get("score")), interval=(lo, hi))]
+        else:
+            cells = [_cell(num(r.get("score")), *_score_ci(per, primary))]
+        if r.get("not_separable"):
+            g = r.get("separable_group")
+            cells[0] = cells[0].replace("</td>", f' <span class="ns" title="not separable from the entries of group {_e(str(g))}: '
+                                        f'same success rate, overlapping 95 % confidence intervals">&asymp;{_e(str(g))}</span></td>', 1)
         for sc, st in zip(scen, per):
             m, ci, n = stat_ci(st.get(primary))
             cells.append(_cell(m, ci, n).replace("<td ", f'<td data-scenario="{_e(sc)}" ', 1))
@@ -205,7 +218,9 @@ def ranking_table(env: dict, suite: str, s: dict, kinds: dict[str, str], tid: st
     groups = _groups(rows, make_group)
     body = "".join(_tbody(g, tid) for g in groups)
     cap = (f"Ranking, {_e(env['env_id'])}, suite {_e(suite)}: lower score is better; ordered by success rate, then "
-           f"score; ± is the 95% confidence interval of the mean where there are several episodes.")
+           f"score; [lo, hi] is the 95% bootstrap confidence interval of the score (stratified by scenario), ± the 95% "
+           f"confidence interval of a mean, where there are several episodes; &asymp;g marks entries not separable "
+           f"from the others of group g.")
     return (f'<p class="tcap" aria-hidden="true">{cap}</p><div class="tablewrap"><table class="rank sortable" '
             f'id="{tid}" data-suite="{_e(suite)}"><caption class="sr">{cap}</caption><thead><tr>{"".join(cols)}</tr></thead>{body}</table></div>')
 

@@ -398,3 +398,12 @@ def test_quick_animations_one_per_env_small_and_kept_by_smc_eval_site(quick_lead
     assert cli.main(["site", "--out", str(out)]) == 0
     assert '<figure class="anim">' not in (out / "index.html").read_text(encoding="utf-8")
     assert "animation" not in (out / "leaderboard.csv").read_text()
+
+
+def test_score_cell_shows_the_bootstrap_interval_as_it_is():
+    """A bootstrap interval is not symmetric about the mean: the cell shows [lo, hi], not ±."""
+    from eval.site_tables import _cell
+
+    html = _cell(1.0, interval=(0.5, 2.0))
+    assert "[0.5, 2]" in html and "±" not in html and "bootstrap confidence interval [0.5, 2]" in html
+    assert "±" in _cell(1.0, 0.25, 4) and "[" not in _cell(1.0, 0.25, 4).split(">", 1)[1]
