@@ -1,4 +1,5 @@
-"""Compiled USV control step (numba): the RK4 of every follower over one control period.
+"""Compiled USV control step (numba): the RK4 of every follower over one control period, for
+one env (:func:`make_stepper`) or for a batch of envs (:class:`BatchStepper`, the vector env's).
 
 Imported only when :func:`smc_gym.jit.enabled` (numba installed, ``SMC_GYM_JIT`` not
 ``off``). Nothing here restates the plant: numba compiles the equations of
@@ -103,3 +104,90 @@ def _step(q, b, dt, n_sub, t0: float, t1: float, xs: list, us: list):
     U = np.array(us, dtype=np.float64)
     Y, A, code = advance(float(t0), float(t1), X, U, dt, n_sub, q, b)
     return Y.tolist(), (A.tolist() if code == 0 else None), REASONS[code]
+
+
+# ------------------------------------------------------------- a batch of envs (vector env)
+def _f_batch(t, X, U, q):
+    """d/dt X for a batch: column r = i N + e is follower i of env e (the vector env's (6, n, N)
+    state with the followers flattened, a view), under U[:, r] at env e's time t[e]; q = (the
+    model constants of :func:`usv.model_constants`, env e's disturbance scale DS[e]).
+
+    ds tau_w(t) is ds * (tau_w(t) with ds = 1), the same float (x 1.0 is exact), so tau_w is
+    evaluated once per distinct time (once for the whole batch while all envs share it)."""
+    c, DS = q
+    N = t.shape[0]
+    out = np.empty_like(X)
+    t_last = math.nan
+    w0 = w1 = w2 = 0.0
+    for e in range(N):
+        te = t[e]
+        if te != t_last:
+            w0, w1, w2 = _wave_c(te, 1.0, XP.sin, XP.cos)
+            t_last = te
+        ds = DS[e]
+        qe = (c[0], c[1], c[2], c[3], c[4], c[5], c[6], c[7], c[8], c[9], c[10], c[11], c[12], ds, c[14])
+        w = (ds * w0, ds * w1, ds * w2)
+        for r in range(e, X.shape[1], N):
+            d = _deriv_c((X[0, r], X[1, r], X[2, r], X[3, r], X[4, r], X[5, r]), math.cos(X[2, r]), math.sin(X[2, r]),
+                         (U[0, r], U[1, r], U[2, r]), w, qe)
+            for k in range(6):
+                out[k, r] = d[k]
+    return out
+
+
+_fb_c = jit.njit(_f_batch)
+_batch_rows = jit.njit(jit.renamed(make_rk4_array(_fb_c), "usv_rk4_batch_rows"))
+
+
+def _advance_batch(t, X, U, dt, n_sub, q):
+    """``_batch_rows`` through a plain function, which numba's disk cache serves (see
+    :func:`smc_gym.dynamics.integrators.make_rk4_array`)."""
+    return _batch_rows(t, X, U, dt, n_sub, q)
+
+
+def _accels_batch(t, X, U, q):
+    """Column r of the (3, n N) result: the etaddot (m/s^2, m/s^2, rad/s^2) of column r of X
+    under U[:, r] at its env's time (:func:`_f_batch`'s layout; docs/usv.md#measured-acceleration)."""
+    D = _fb_c(t, X, U, q)
+    out = np.empty((3, X.shape[1]))
+    for r in range(X.shape[1]):
+        a = _accel_c(math.cos(X[2, r]), math.sin(X[2, r]), (D[3, r], D[4, r], D[5, r]), (X[3, r], X[4, r], X[5, r]))
+        for k in range(3):
+            out[k, r] = a[k]
+    return out
+
+
+advance_batch = jit.njit(_advance_batch)
+accels_batch = jit.njit(_accels_batch)
+
+
+class BatchStepper:
+    """The vector env's plant on a batch, compiled: ``step(t0, x, u)`` RK4 over one control
+    period and ``accel(t, x, u)`` the measured accelerations, on the env's component-first
+    arrays x (6, n, N) (m, m, rad, m/s, m/s, rad/s), u (3, n, N) (N, N, N m) and per-env times
+    (N,) (s), with the per-env disturbance scales ``ds`` (N,), read at each call (the env updates
+    them in place at its resets). Same floats as :func:`smc_gym.dynamics.integrators.rk4` over
+    :func:`usv.make_rhs` on the ARRAY backend (``tests/test_usv_batched_kernels.py``).
+
+    An object holding no compiled function, so an env holding it pickles; the kernels are
+    module globals, found again on loading.
+    """
+
+    __slots__ = ("c", "ds", "dt", "n_sub")
+
+    def __init__(self, p: usv.USVParams, ds: np.ndarray, dmode: int, dt: float, n_sub: int) -> None:
+        self.c = tuple(float(v) for v in usv.model_constants(p, 1.0, dmode))
+        self.ds, self.dt, self.n_sub = ds, float(dt), int(n_sub)
+
+    def step(self, t0: np.ndarray, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """x (6, n, N) advanced from the times t0 (N,) by dt in n_sub RK4 sub-steps under the held u."""
+        s = x.shape
+        Y = advance_batch(np.ascontiguousarray(t0, dtype=np.float64), np.ascontiguousarray(x).reshape(6, -1),
+                          np.ascontiguousarray(u).reshape(3, -1), self.dt, self.n_sub, (self.c, self.ds))
+        return Y.reshape(s)
+
+    def accel(self, t: np.ndarray, x: np.ndarray, u: np.ndarray) -> np.ndarray:
+        """etaddot (3, n, N) at the times t (N,) of the states x under the applied u."""
+        A = accels_batch(np.ascontiguousarray(t, dtype=np.float64), np.ascontiguousarray(x).reshape(6, -1),
+                         np.ascontiguousarray(u).reshape(3, -1), (self.c, self.ds))
+        return A.reshape((3,) + x.shape[1:])

@@ -14,6 +14,11 @@ the followers, so tau_w(t) is evaluated once per env and stage. The observation,
 functions are those of :mod:`smc_gym.envs.usv_task` (the ones the parallel env uses), evaluated
 on (N,) components; a test checks N vector envs against N single envs to 1e-12.
 
+With numba (:func:`smc_gym.jit.enabled`) the plant runs compiled instead:
+:class:`smc_gym.dynamics.usv_kernel.BatchStepper` loops over the envs and followers calling the
+same :func:`smc_gym.dynamics.usv.deriv` (RK4 of the control period and the measured
+accelerations), with the numpy path's floats bit for bit (``tests/test_usv_batched_kernels.py``).
+
 Randomness per env, as in the single env: env i is seeded with ``seed + i`` and draws, at
 every (auto)reset from its own generator, the scenario's initial state, the leader, then the
 disturbance scale when ``disturbance_scale="random"``.
@@ -46,6 +51,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from smc_gym import jit
 from smc_gym.backend import ARRAY, SCALAR
 from smc_gym.dynamics import usv as dyn
 from smc_gym.dynamics.integrators import rk4
@@ -104,6 +110,11 @@ class USVFormationVectorEnv(BatchStep, VectorEnv):
         self._ds = np.zeros(N)  # disturbance scale per env; the rhs closure reads it in place
         self._f = dyn.make_rhs(par._true, self._ds, self._dmode, ARRAY, ARRAY, memo=False)  # per-env times
         self._f_shared = dyn.make_rhs(par._true, self._ds, self._dmode, ARRAY, SCALAR, memo=True)  # one float time
+        self._stepper = None  # the compiled plant (same floats) when smc_gym.jit is enabled
+        if jit.enabled():
+            from smc_gym.dynamics import usv_kernel  # imports numba: only when enabled
+
+            self._stepper = usv_kernel.BatchStepper(par._true, self._ds, self._dmode, self.dt, self.substeps)
         self._rngs: list[np.random.Generator] = []
 
     @property
@@ -178,8 +189,12 @@ class USVFormationVectorEnv(BatchStep, VectorEnv):
         # U[c, f, e] = a[e, 3 f + c]
         u = np.ascontiguousarray(a.T.reshape(n, 3, N).transpose(1, 0, 2))
         with np.errstate(all="ignore"):
-            f, t0 = self._rhs(self._k, self._t)
-            x = np.array(rk4(f, t0, list(self._x), list(u), self.dt, self.substeps))
+            stepper = self._plant_kernel()
+            if stepper is not None:
+                x = stepper.step(self._t, self._x, u)
+            else:
+                f, t0 = self._rhs(self._k, self._t)
+                x = np.array(rk4(f, t0, list(self._x), list(u), self.dt, self.substeps))
             k = self._k + 1
             if resetting.any():
                 idx = np.flatnonzero(resetting)
@@ -234,6 +249,11 @@ class USVFormationVectorEnv(BatchStep, VectorEnv):
         return np.minimum(np.maximum(a, self._low), self._high)
 
     # ------------------------------------------------------------------------ helpers
+    def _plant_kernel(self):
+        """The compiled plant, or None: numba off, or ``_rhs`` replaced on the instance (a
+        patched right-hand side, e.g. an injected fault, runs on the numpy path it patches)."""
+        return None if "_rhs" in self.__dict__ else self._stepper
+
     def _rhs(self, k, t):
         """(plant rhs, its time argument): one float time while all envs are at step k[0]."""
         if self.share_time and same_step(k):
@@ -243,6 +263,9 @@ class USVFormationVectorEnv(BatchStep, VectorEnv):
 
     def _measure(self, k, t, x, u) -> np.ndarray:
         """a_i = etaddot_i at (t, x) under the applied u, the single env's _measure_acc."""
+        stepper = self._plant_kernel()
+        if stepper is not None:
+            return stepper.accel(t, x, u)
         f, t = self._rhs(k, t)
         return np.array(measured_accel(f, t, x, u, ARRAY))
 
