@@ -10,11 +10,12 @@ components (floats for one env, ``(N,)`` arrays for a batch, see :mod:`smc_gym.b
 It may use only what the environment observes, the nominal model (``env.nominal``) and the
 control period (``env.dt``); never the true parameters or disturbances.
 
-A law written as a module-level pure function can also run compiled on one env when numba
-is installed, with the same floats: the class that owns the law declares it (``kernel_law``,
-``kernel_env``, ``kernel_args``) and :meth:`ComponentPolicy.compiled` hands it to the generic
-compile hook :func:`agents.compiled.make_act`. This base imports no controller and no kernel
-module.
+A law written as a module-level pure function can also run compiled when numba is installed,
+with the same floats: the class that owns the law declares it (``kernel_law``, ``kernel_env``,
+``kernel_args``) and :meth:`ComponentPolicy.compiled` hands it to a generic compile hook,
+:func:`agents.compiled.make_act` on one env, :meth:`ComponentPolicy.batch_kernel` (by default
+:func:`agents.compiled.make_batch_act`, every row of the batch) on a batch. This base imports
+no controller and no kernel module.
 """
 
 from __future__ import annotations
@@ -81,16 +82,32 @@ class ComponentPolicy:
         self.reset()
 
     def compiled(self):
-        """The compiled law ``(obs, state) -> (u, state')`` this policy runs, or None (a batch,
-        no ``kernel_law``, or numba off: :func:`smc_gym.jit.enabled`). Built at the first call
-        (after a subclass's ``__init__`` has set what ``kernel_args`` reads)."""
+        """The compiled law ``(obs, state) -> (u, state')`` this policy runs, or None (no
+        ``kernel_law``, numba off: :func:`smc_gym.jit.enabled`, or a batch whose
+        :meth:`batch_kernel` is None). Built at the first call (after a subclass's ``__init__``
+        has set what ``kernel_args`` reads)."""
         if self._kernel is _PENDING:
             self._kernel = None
-            if self.num_envs is None and self.kernel_law is not None and jit.enabled():
-                from agents import compiled  # imports numba: only when enabled
+            if self.kernel_law is not None and jit.enabled():
+                if self.num_envs is None:
+                    from agents import compiled  # imports numba: only when enabled
 
-                self._kernel = compiled.make_act(self)
+                    self._kernel = compiled.make_act(self)
+                else:
+                    self._kernel = self.batch_kernel()
         return self._kernel
+
+    def batch_kernel(self):
+        """The compiled law of a batch, ``(obs (N, n_obs), state) -> (u (N, m), state')``, or
+        None (no ``kernel_law``): :func:`agents.compiled.make_batch_act`, the law on every row,
+        which gives row i the single env's floats. A class whose batched numpy floats that
+        would change (numpy's ``x ** 0.5`` is sqrt, a Python float's is pow: 1 ulp apart in
+        ~0.1 % of the values) returns None here, and its batch keeps the numpy path."""
+        if self.kernel_law is None:
+            return None
+        from agents import compiled  # imports numba: only when enabled
+
+        return compiled.make_batch_act(self)
 
     def __getstate__(self) -> dict:
         # the compiled law is not picklable: dropped, compiled() rebuilds it at the next act

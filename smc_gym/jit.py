@@ -9,8 +9,11 @@ path takes their place when numba is installed (``pip install "smc-gym[fast]"``)
   :func:`smc_gym.dynamics.usv.deriv` with :func:`smc_gym.dynamics.integrators.make_rk4_array`;
 * the hover env's integration: :mod:`smc_gym.dynamics.hover_kernel` compiles
   :func:`smc_gym.dynamics.hover.plant_deriv` the same way;
-* the scripted laws that declare a ``kernel_law`` (ASOFNTSMC/ASONTSMC, MSTW/STW), on one env:
-  :mod:`agents.compiled`.
+* the native vector envs' integration of the QTR and cart-pole plants (one compiled loop over
+  the batch instead of ~30 numpy calls per RK4 stage): :mod:`smc_gym.dynamics.qtr_kernel`,
+  :mod:`smc_gym.dynamics.cartpole_kernel`, and the hover one's in ``hover_kernel``;
+* the scripted laws that declare a ``kernel_law`` (ASOFNTSMC/ASONTSMC, MSTW/STW, the QTR
+  LFNTSM/FNTSM schemes), on one env and on a batch: :mod:`agents.compiled`.
 
 Both paths give the same floats (tests check it bit for bit), so results never depend on the
 choice. Backend-generic code compiles as it stands: :func:`compiled_copies` copies functions
@@ -34,6 +37,7 @@ from __future__ import annotations
 
 import functools
 import hashlib
+import importlib
 import importlib.util
 import os
 from pathlib import Path
@@ -72,7 +76,7 @@ PACKAGE = Path(__file__).resolve().parent
 # every source a kernel compiles or inlines (smc_gym.dynamics.usv_kernel, agents.compiled with the
 # laws and helpers it compiles), relative to the folder holding the smc_gym and agents packages
 KERNEL_SOURCES = ("smc_gym/jit.py", "smc_gym/backend.py", "smc_gym/dynamics/*.py", "agents/*.py", "agents/usv/*.py",
-                  "agents/hover/*.py")
+                  "agents/hover/*.py", "agents/qtr/*.py")
 
 
 def sources_hash(paths) -> str:
@@ -167,3 +171,50 @@ def float_backend() -> ModuleType:
     for k, f in fns.items():
         setattr(mod, k, compiled.get(f.__name__, f) if isinstance(f, FunctionType) else f)
     return mod
+
+
+ROWS = None  # bound per plant in the compiled copies of _advance_batch (batch_rk4)
+
+
+def _advance_batch(t, X, U, dt, n_sub, q):
+    """``ROWS`` through a plain function, which numba's disk cache serves (see
+    :func:`smc_gym.dynamics.integrators.make_rk4_array`)."""
+    return ROWS(t, X, U, dt, n_sub, q)
+
+
+def batch_rk4(f_batch, name: str):
+    """``advance(t (N,), X (N, n_state), U (N, n_u), dt, n_sub, q) -> X'``: the RK4 of
+    :func:`~smc_gym.dynamics.integrators.make_rk4_array` over the rows of a plant's batch
+    derivative ``f_batch(t, X, U, q)`` (a module-level function of the plant's kernel module),
+    compiled under names of its own (``name``: numba caches by function name, and every plant
+    compiles the same closure code)."""
+    from smc_gym.dynamics.integrators import make_rk4_array
+
+    rows = njit(renamed(make_rk4_array(njit(f_batch)), f"{name}_rk4_batch_rows"))
+    return njit(renamed(_advance_batch, f"{name}_advance_batch", {"ROWS": rows}))
+
+
+class BatchStepper:
+    """``step(t0, X, u) -> X'`` of a native vector env (``_make_batch_stepper``): X the
+    (n_state, n) component-first states, t0 a float or (n,) times (s), u the plant input's
+    ``n_u`` components (floats or (n,) arrays); runs ``advance_batch`` of the kernel module
+    named ``module`` (:func:`batch_rk4`) with the packed constants ``qc``.
+
+    An object holding the module's name, not a compiled function, so that an env holding it
+    pickles; the compiled kernel is a module global, found again on loading."""
+
+    __slots__ = ("module", "qc", "n", "n_u", "dt", "n_sub")
+
+    def __init__(self, module: str, qc, n: int, n_u: int, dt: float, n_sub: int) -> None:
+        self.module, self.qc, self.n, self.n_u, self.dt, self.n_sub = module, qc, n, n_u, dt, n_sub
+
+    def step(self, t0, X, u):
+        import numpy as np
+
+        n = self.n
+        T = np.broadcast_to(np.asarray(t0, dtype=np.float64), (n,)).copy()
+        U = np.empty((n, self.n_u))
+        for k in range(self.n_u):
+            U[:, k] = u[k]
+        advance = importlib.import_module(self.module).advance_batch
+        return advance(T, np.ascontiguousarray(X.T), U, self.dt, self.n_sub, self.qc).T

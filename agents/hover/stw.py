@@ -29,3 +29,8 @@ class STW(HoverSTWPolicy):
 
     def exponents(self):
         return 0.5, 0.0  # sig(s)^0 = sign(s) directly
+
+    def batch_kernel(self):
+        # numpy computes the batch's |s| ** 0.5 as sqrt, the compiled law (like one env) as pow:
+        # 1 ulp apart in ~0.1 % of the values, so a batch keeps the numpy path (its floats recorded)
+        return None

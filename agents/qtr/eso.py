@@ -9,8 +9,9 @@ Per channel, with e = y - x1_hat:
     d/dt sigma_hat = (rho3 / xi^3) e
 
 discretized by forward Euler at the controller period dt, every right-hand-side term taken
-*before* the update. :meth:`ESO.step` is pure and written over components (floats or (N,)
-arrays), so one instance serves a single env and a batch.
+*before* the update. :func:`eso_step` is pure and written over components (floats or (N,)
+arrays), so one instance serves a single env and a batch; :meth:`ESO.step` calls it with the
+observer's constants, and the compiled QTR laws compile it as it stands (:mod:`agents.qtr.kernel`).
 """
 
 from __future__ import annotations
@@ -49,6 +50,17 @@ class ESOGains:
         return r[np.argsort(r.real)]
 
 
+def eso_step(x1, x2, z, y, b, dt, k1, k2, k3):
+    """One forward-Euler ESO step: (x1_hat, x2_hat, sigma_hat) at k+1 from the values at k.
+
+    y: measured position at step k; b: the known acceleration at step k (e.g. f_hat at the old
+    rate estimate plus g_hat u_(k-1)); dt the period (s); k1 = dt l1 (-), k2 = dt l2 (1/s),
+    k3 = dt l3 (1/s^2).
+    """
+    e = y - x1
+    return x1 + dt * x2 + k1 * e, x2 + dt * (b + z) + k2 * e, z + k3 * e
+
+
 class ESO:
     """Forward-Euler ESO of one or more identical channels (see the module docstring)."""
 
@@ -66,11 +78,11 @@ class ESO:
         self.k2 = self.dt * gains.l2
         self.k3 = self.dt * gains.l3
 
-    def step(self, x1, x2, z, y, b):
-        """One Euler step: (x1_hat, x2_hat, sigma_hat) at k+1 from the values at k.
+    @property
+    def constants(self) -> tuple[float, float, float, float]:
+        """(dt, k1, k2, k3): :func:`eso_step`'s constants of this observer."""
+        return self.dt, self.k1, self.k2, self.k3
 
-        y: measured position at step k; b: the known acceleration at step k (e.g. f_hat at
-        the old rate estimate plus g_hat u_(k-1)).
-        """
-        e = y - x1
-        return x1 + self.dt * x2 + self.k1 * e, x2 + self.dt * (b + z) + self.k2 * e, z + self.k3 * e
+    def step(self, x1, x2, z, y, b):
+        """One Euler step (:func:`eso_step`) with this observer's constants."""
+        return eso_step(x1, x2, z, y, b, self.dt, self.k1, self.k2, self.k3)

@@ -16,9 +16,10 @@ not apply.
 
 from __future__ import annotations
 
+from collections import namedtuple
 from dataclasses import dataclass
 
-from agents.qtr.common import QTRPolicy
+from agents.qtr.common import QTRPolicy, eso_phase, qtr_output
 from smc_gym.backend import SCALAR, sig
 
 
@@ -44,15 +45,42 @@ def fntsm_terms(lam, lamd, g: FNTSMESOGains, xp=SCALAR):
     return s, eq, g.eps1 * xp.sign(s) + g.eps2 * s
 
 
+#: FNTSMESO's channel constants (``_c``), as :func:`fntsm_channel` reads them (a namedtuple made at
+#: import, see agents.compiled.as_tuple)
+FNTSMConstants = namedtuple("FNTSMConstants", ["ial", "q", "ibe", "p", "bp", "tmp", "qal", "qm1", "e1", "e2"])
+
+
+def fntsm_law(o, s, c, m, h, ek, xp):
+    """Scheme 2, one step: the ESO phase, :func:`fntsm_channel` per channel, the output (agents.qtr.common)."""
+    e, (l1, d1, l2, d2, l3, d3) = eso_phase(o, s, m, ek)
+    return qtr_output(o, e, fntsm_channel(l1, d1, c, xp), fntsm_channel(l2, d2, c, xp), fntsm_channel(l3, d3, c, xp), m, h)
+
+
+def fntsm_channel(lam, lamd, c, xp=SCALAR):
+    """(nu_smc, s) of one channel (paper eqs. 5, 10; the module docstring): :func:`fntsm_terms`
+    with the constants ``c`` (:class:`FNTSMConstants`), lam (rad), lamd (rad/s)."""
+    ial, q, ibe, p, bp, tmp, qal, qm1, e1, e2 = c
+    a, sd, ad = xp.abs(lam), xp.sign(lamd), xp.abs(lamd)  # sig(lamd, .) = sd * ad**(.)
+    s = lam + ial * xp.sign(lam) * a**q + ibe * sd * ad**p
+    return bp * sd * ad**tmp * (1.0 + qal * a**qm1) + e1 * xp.sign(s) + e2 * s, s
+
+
 class FNTSMESO(QTRPolicy):
     name = "qtr/fntsm_eso"
     gains_cls = FNTSMESOGains
+    # the kernel it owns: compiled on one env and on a batch when numba is installed (agents.compiled)
+    kernel_law = staticmethod(fntsm_law)
+    kernel_helpers = (fntsm_channel,)
+
+    @staticmethod
+    def kernel_module():
+        from agents.qtr import kernel  # imports numba: only when a kernel is built
+
+        return kernel
 
     def _setup(self, g):
-        self._c = (1.0 / g.alpha, g.q, 1.0 / g.beta, g.p, g.beta / g.p, 2.0 - g.p, g.q / g.alpha, g.q - 1.0, g.eps1, g.eps2)
+        self._c = FNTSMConstants(1.0 / g.alpha, g.q, 1.0 / g.beta, g.p, g.beta / g.p, 2.0 - g.p, g.q / g.alpha,
+                                 g.q - 1.0, g.eps1, g.eps2)
 
     def channel(self, lam, lamd, xp):
-        ial, q, ibe, p, bp, tmp, qal, qm1, e1, e2 = self._c
-        a, sd, ad = xp.abs(lam), xp.sign(lamd), xp.abs(lamd)  # sig(lamd, .) = sd * ad**(.)
-        s = lam + ial * xp.sign(lam) * a**q + ibe * sd * ad**p
-        return bp * sd * ad**tmp * (1.0 + qal * a**qm1) + e1 * xp.sign(s) + e2 * s, s
+        return fntsm_channel(lam, lamd, self._c, xp)

@@ -23,9 +23,10 @@ diverges), reach_factor "lambda_dot" (printed (1 + |lambda|) in eq. 17, a lost d
 
 from __future__ import annotations
 
+from collections import namedtuple
 from dataclasses import dataclass
 
-from agents.qtr.common import QTRPolicy
+from agents.qtr.common import QTRPolicy, eso_phase, qtr_output
 from smc_gym.backend import SCALAR, sig
 
 
@@ -69,27 +70,55 @@ def lfntsm_terms(lam, lamd, g: LFNTSMESOGains, xp=SCALAR):
     return s, h, eq, reach
 
 
+#: LFNTSMESO's channel constants (``_c``), as :func:`lfntsm_channel` reads them; a namedtuple made
+#: at import (numba pickles its class by name into its cache index, agents.compiled.as_tuple)
+LFNTSMConstants = namedtuple("LFNTSMConstants", ["p", "q", "ial", "ibe", "pm1", "pal", "qal", "qm1", "bp", "tmp",
+                                                 "e1", "e2", "mn", "rdot"])
+
+
+def lfntsm_law(o, s, c, m, h, ek, xp):
+    """Scheme 1, one step: the ESO phase, :func:`lfntsm_channel` per channel, the output (agents.qtr.common)."""
+    e, (l1, d1, l2, d2, l3, d3) = eso_phase(o, s, m, ek)
+    return qtr_output(o, e, lfntsm_channel(l1, d1, c, xp), lfntsm_channel(l2, d2, c, xp), lfntsm_channel(l3, d3, c, xp), m, h)
+
+
+def lfntsm_channel(lam, lamd, c, xp=SCALAR):
+    """(nu_smc, s) of one channel (paper eqs. 13, 14, 11, 17 in non-singular form; the module
+    docstring): :func:`lfntsm_terms` with the constants ``c`` (:class:`LFNTSMConstants`),
+    lam (rad), lamd (rad/s); nu_smc is the part of nu without f_hat - xddot_d + sigma_hat."""
+    p, q, ial, ibe, pm1, pal, qal, qm1, bp, tmp, e1, e2, mn, rdot = c
+    a = xp.abs(lam)
+    A = 1.0 + a
+    Lam = xp.log1p(a)
+    Ap = A**p
+    Lq = Lam**q
+    # sig(lamd, p) and sig(lamd, 2 - p) share sign and |.| (same values as backend.sig)
+    sd, ad = xp.sign(lamd), xp.abs(lamd)
+    s = Ap * xp.sign(lam) * (Lam + ial * Lq) + ibe * sd * ad**p
+    br = (Ap / A) * (1.0 + p * Lam + pal * Lq + qal * Lam**qm1)
+    fac = 1.0 + (ad if rdot else a)
+    return bp * sd * ad**tmp * br + fac * (e1 * s + e2 * sig(s, mn, xp)), s
+
+
 class LFNTSMESO(QTRPolicy):
     name = "qtr/lfntsm_eso"
     gains_cls = LFNTSMESOGains
+    # the kernel it owns: compiled on one env and on a batch when numba is installed (agents.compiled)
+    kernel_law = staticmethod(lfntsm_law)
+    kernel_helpers = (lfntsm_channel,)
+
+    @staticmethod
+    def kernel_module():
+        from agents.qtr import kernel  # imports numba: only when a kernel is built
+
+        return kernel
 
     def _setup(self, g):
         # the hot path inlines lfntsm_terms with these constants (a test checks they agree)
-        self._c = (
+        self._c = LFNTSMConstants(
             g.p, g.q, 1.0 / g.alpha, 1.0 / g.beta, g.p - 1.0, g.p / g.alpha, g.q / g.alpha, g.q - 1.0,
             g.beta / g.p, 2.0 - g.p, g.eps1, g.eps2, g.m / g.n, g.reach_factor == "lambda_dot",
         )
 
     def channel(self, lam, lamd, xp):
-        p, q, ial, ibe, pm1, pal, qal, qm1, bp, tmp, e1, e2, mn, rdot = self._c
-        a = xp.abs(lam)
-        A = 1.0 + a
-        Lam = xp.log1p(a)
-        Ap = A**p
-        Lq = Lam**q
-        # sig(lamd, p) and sig(lamd, 2 - p) share sign and |.| (same values as backend.sig)
-        sd, ad = xp.sign(lamd), xp.abs(lamd)
-        s = Ap * xp.sign(lam) * (Lam + ial * Lq) + ibe * sd * ad**p
-        br = (Ap / A) * (1.0 + p * Lam + pal * Lq + qal * Lam**qm1)
-        fac = 1.0 + (ad if rdot else a)
-        return bp * sd * ad**tmp * br + fac * (e1 * s + e2 * sig(s, mn, xp)), s
+        return lfntsm_channel(lam, lamd, self._c, xp)

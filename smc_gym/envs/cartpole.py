@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from smc_gym import jit
 from smc_gym.config import Param
 from smc_gym.dynamics import cartpole as cp
 from smc_gym.envs.base import SMCEnv
@@ -114,6 +115,7 @@ class CartPoleEnv(SMCEnv):
         self.l_d = 1.1  # disturbance bound known to the controllers (paper)
         lim = self.cfg["track_limit"]
         self._track_limit = None if lim in (None, math.inf) else lim  # None: no limit
+        self.jit = jit.enabled()  # compiled RK4 of the native vector env's plant (same floats), see smc_gym.jit
 
     def action_high(self):
         return (U_MAX,)
@@ -128,6 +130,14 @@ class CartPoleEnv(SMCEnv):
 
     def _deriv_fn(self, ep, xp):
         return cp.make_rhs(self._true, ep.uncertainty_scale, ep.disturbance_scale, xp)
+
+    def _make_batch_stepper(self, ep_b, n: int):
+        if not self.jit:
+            return None
+        from smc_gym.dynamics import cartpole_kernel  # imports numba: only when enabled
+
+        return cartpole_kernel.make_batch_stepper(self._true, ep_b.uncertainty_scale, ep_b.disturbance_scale, n,
+                                                  self.dt, self.substeps)
 
     def _observe(self, t, x, aux, u, ref, ep, xp):
         r, rd, rdd = ref

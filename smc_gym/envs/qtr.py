@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+from smc_gym import jit
 from smc_gym.backend import SCALAR
 from smc_gym.config import Param
 from smc_gym.dynamics import qtr as qd
@@ -170,6 +171,7 @@ class QTRAttitudeEnv(SMCEnv):
         self._sd = c["noise_std_deg"] * DEG
         self._torque_entry = c["disturbance_entry"] == "torque"
         self._dist_cache: tuple = (None, None)
+        self.jit = jit.enabled()  # compiled RK4 of the native vector env's plant (same floats), see smc_gym.jit
 
     def action_high(self):
         lim = NO_CLIP_BOUND if self.torque_limit is None else self.torque_limit
@@ -195,6 +197,14 @@ class QTRAttitudeEnv(SMCEnv):
     def _deriv_fn(self, ep, xp):
         ds, da = self._scales(ep)
         return qd.QTRRHS(self._true_model(ep), ds, da, xp).f
+
+    def _make_batch_stepper(self, ep_b, n: int):
+        if not self.jit:
+            return None
+        from smc_gym.dynamics import qtr_kernel  # imports numba: only when enabled
+
+        ds, da = self._scales(ep_b)
+        return qtr_kernel.make_batch_stepper(self._true_model(ep_b), ds, da, n, self.dt, self.substeps)
 
     def _init_aux(self, x, ep, noise, xp):
         # y_(-1) = initial angle, then one filter update with the noisy angle at t_0

@@ -1,0 +1,38 @@
+"""The QTR plant's compiled pieces for a law that runs compiled (:mod:`agents.compiled`; numba,
+one env or a batch).
+
+Nothing here restates a law: the class that owns one declares it (``kernel_law``:
+:func:`agents.qtr.lfntsm_eso.lfntsm_law` on :class:`~agents.qtr.lfntsm_eso.LFNTSMESO`,
+:func:`agents.qtr.fntsm_eso.fntsm_law` on :class:`~agents.qtr.fntsm_eso.FNTSMESO`: the ESO
+phase and the output of :mod:`agents.qtr.common` around the scheme's channel) and builds its
+kernel with :func:`env` (given the law's own functions) and :func:`args`. This module imports only downward (:func:`smc_gym.backend.sig`, the nominal
+model's ``f_terms``/``g_times`` of :mod:`smc_gym.dynamics.qtr`, and the namedtuple that carries
+the model), nothing of agents.qtr.
+"""
+
+from __future__ import annotations
+
+import functools
+
+from agents.compiled import as_tuple
+from smc_gym import backend, jit
+from smc_gym.dynamics import qtr as qd
+from smc_gym.dynamics.qtr_kernel import ModelTuple  # QTRModel's fields, made at import
+
+
+@functools.cache
+def env(helpers: tuple = ()) -> dict:
+    """The compiled names a QTR law's globals refer to: the nominal model as ``qd``, ``sig``,
+    and ``helpers``, the law's own functions (declared by the class that owns the law),
+    compiled with those (calls between them stay compiled)."""
+    base = {"qd": jit.compiled_module(qd, ("f_terms", "g_times")), **jit.compiled_copies([backend.sig])}
+    return {**base, **jit.compiled_copies(list(helpers), base)}
+
+
+def args(c, model: qd.QTRModel, h, ek) -> tuple:
+    """(c, model, (h, ek)) as a QTR ``kernel_law(o, s, c, model, h, ek, xp)`` takes them: the
+    channel constants ``c`` (a namedtuple; numbers as floats, the reaching flag a bool) and the
+    nominal model as namedtuples, g_hat^-1 ``h`` and the ESO constants ``ek`` as float tuples
+    (one compiled signature whatever numbers a user passed)."""
+    c = type(c)(*(v if isinstance(v, bool) else float(v) for v in c))
+    return c, as_tuple(ModelTuple, model), (tuple(float(v) for v in h), tuple(float(v) for v in ek))
