@@ -1,7 +1,7 @@
 """Training throughput: SB3 agent-steps/s on smc-gym's ids against a Gymnasium peer, same run.
 
     python -m bench.bench_training [--algos ppo,sac,td3] [--ids residual|pure|all|none|ID,...]
-        [--routes dummy,native,kernels] [--num-envs 64] [--pairs 3] [--iterations 2]
+        [--routes dummy,native] [--num-envs 64] [--pairs 3] [--iterations 2]
         [--off-policy-vec-steps 32] [--curve 4,16,64,256] [--curve-id ID] [--curve-route native]
         [--out FILE.json]
 
@@ -22,9 +22,9 @@ Routes (each a factory ``n -> SB3 VecEnv``; any other VecEnv factory can be time
 * ``native``: :class:`train.vec_env.SB3VecEnv` over ``gym.make_vec(<id>, num_envs=N,
   vectorization_mode="vector_entry_point", autoreset_mode=SAME_STEP)``; an id without such a
   vector env is skipped with the reason;
-* ``kernels``: ``native`` with the compiled batched kernels of ``bench.profile_batched``
-  wired in (QTR plant + LFNTSM+ESO law, cart-pole plant, a batched compiled ``kernel_law``
-  such as hover MSTW), in this process only; skipped where there is none (or numba is off).
+The compiled batched kernels (``smc_gym.jit``, the ``fast`` extra) are part of the ``native``
+route whenever numba is installed and ``SMC_GYM_JIT`` is not ``off``; run with
+``SMC_GYM_JIT=off`` to time the pure numpy batch.
 
 Hyperparameters: PPO ``n_steps=128, batch_size=1024, n_epochs=10`` (issue #18); SAC and TD3
 ``train_freq=1`` (one vector step, N transitions), ``gradient_steps=4``, ``batch_size=256``,
@@ -103,27 +103,7 @@ def native_route(env_id: str) -> VecFactory:
     return make
 
 
-def kernels_route(env_id: str) -> VecFactory:
-    """The native route with this room's compiled batched kernels wired in (in this process,
-    as the proposed hooks would: :func:`bench.profile_batched.wire_kernels`)."""
-    native = native_route(env_id)
-
-    def make(n: int):
-        from bench.profile_batched import wire_kernels
-
-        venv = native(n)
-        outer = venv.vector_env
-        inner, base = getattr(outer, "env", None), getattr(outer, "base_policy", None)
-        while inner is not None and not hasattr(inner, "proto"):
-            inner = getattr(inner, "env", None)
-        if inner is None or base is None or not wire_kernels(inner, getattr(base, "policy", base)):
-            raise Skip(f"no compiled batched kernel for {env_id}'s plant or base")
-        return venv
-
-    return make
-
-
-ROUTES = {"dummy": dummy_route, "native": native_route, "kernels": kernels_route}
+ROUTES = {"dummy": dummy_route, "native": native_route}
 
 
 # ----------------------------------------------------------------------------- timing
