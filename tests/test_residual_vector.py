@@ -5,6 +5,8 @@ batched base on the plain vector env, and SB3 trains on it."""
 
 from __future__ import annotations
 
+import copy
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -12,8 +14,10 @@ from gymnasium.vector import AutoresetMode
 
 import agents
 import smc_gym
+from smc_gym.envs.step import BatchStep
 from smc_gym.errors import InvalidActionError
 from smc_gym.wrappers import ResidualVectorSMC
+from smc_gym.wrappers import residual_vector as rv
 
 TOL = dict(rtol=1e-12, atol=1e-12)
 MODES = (AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP, AutoresetMode.DISABLED)
@@ -306,3 +310,160 @@ def test_base_is_reset_for_exactly_the_envs_that_reset(mode):
 
 def _vec_n(n, **kw):
     return gym.make_vec("smc_gym/CartPoleResidual-v0", num_envs=n, vectorization_mode="vector_entry_point", **kw)
+
+
+# --------------------------------------------- the infos: merged only where a row changes
+class _EveryStepInfos:
+    """The rule as the previous implementation computed it: from the first control step an env
+    ended at on, the inner info merged in for the envs alive at every control step."""
+
+    def __init__(self, n):
+        self.start, self.info = None, {}
+
+    def add(self, step_info, alive, ended):
+        if self.start is None:
+            self.start = alive.copy()
+        same = (alive == self.start).all()
+        self.info = step_info if same else BatchStep.merge_infos(self.info, step_info, alive)
+
+    def result(self, alive):
+        return self.info
+
+
+def _assert_same_info(a, b, where=""):
+    """Bitwise: the same keys in the same order, dtypes, shapes and values (object arrays by element)."""
+    assert list(a) == list(b), where
+    for k in a:
+        x, y = a[k], b[k]
+        if isinstance(x, dict):
+            _assert_same_info(x, y, f"{where}/{k}")
+        elif isinstance(x, np.ndarray):
+            assert isinstance(y, np.ndarray) and x.dtype == y.dtype and x.shape == y.shape, (where, k)
+            if x.dtype == object:
+                for u, v in zip(x, y):
+                    assert (u is None and v is None) or np.array_equal(u, v), (where, k)
+            else:
+                np.testing.assert_array_equal(x, y, err_msg=f"{where}/{k}")
+        else:
+            assert type(x) is type(y) and x == y, (where, k)
+
+
+def _random_info(rng, n, layout):
+    """A vector info of one layout (every key, masks all true), or (``layout`` False) of another:
+    a key present for some envs only, a nested mask with an env off, an unmasked key masked,
+    or another dtype."""
+    info = {"t": rng.normal(size=n), "state": rng.normal(size=(n, 2)), "ok": rng.random(n) < 0.5}
+    sub = {"x": rng.normal(size=(n, 3)), "_x": np.ones(n, dtype=bool)}
+    change = -1 if layout else rng.integers(4)
+    if change == 0:
+        info["why"] = np.where(rng.random(n) < 0.5, "bounds", None).astype(object)
+        info["_why"] = rng.random(n) < 0.5
+    elif change == 1:
+        sub["_x"] = rng.random(n) < 0.7
+    elif change == 2:
+        info["_t"] = rng.random(n) < 0.7
+    elif change == 3:
+        info["state"] = info["state"].astype(np.float32)
+    info["agents"], info["_agents"] = {"a1": sub, "_a1": np.ones(n, dtype=bool)}, np.ones(n, dtype=bool)
+    return info
+
+
+def test_last_infos_equal_a_merge_at_every_control_step():
+    """Random agent steps: envs end at random control steps, some envs idle from the start,
+    the layout changing at random steps (a key or a mask entry missing): the lazily merged
+    infos equal the per-control-step merges bit for bit."""
+    rng = np.random.default_rng(0)
+    n, paths = 6, set()
+    for trial in range(400):
+        alive = rng.random(n) < 0.85
+        fast, slow = rv._LastInfos(n), _EveryStepInfos(n)
+        odd = rng.random() < 0.5  # this agent step has control steps of other layouts
+        p_end = rng.choice([0.0, 0.03, 0.15])
+        for j in range(10):
+            if j and not alive.any():
+                break
+            info = _random_info(rng, n, layout=not (odd and rng.random() < 0.5))
+            ended = alive & (rng.random(n) < p_end)
+            fast.add(info, alive, ended)
+            slow.add(info, alive, ended)
+            alive = alive & ~ended
+        _assert_same_info(fast.result(alive), slow.result(alive), f"trial {trial}")
+        paths.add((fast.info is not None, fast.every_step))
+    assert paths == {(False, False), (True, False), (True, True)}, paths  # every path taken
+
+
+def _usv_edge_scenario():
+    """Follower 1 starts 0.2-1 m south of the north state bound heading north: each env leaves
+    the bounds (diverges, info "termination" for that env only) after its own number of steps."""
+    from smc_gym.scenarios.base import UniformState
+    from smc_gym.scenarios.usv import formation_scenario
+
+    x0 = [1e5 - 1.0, 3.0, 0.0, 3.0, 0.0, 0.0, -1.0, -5.0, np.pi, 0.0, 0.0, 0.0]
+    hi = list(x0)
+    hi[0] = 1e5 - 0.2
+    return formation_scenario(
+        "usv_edge_test", ((0, 0, 0), (1, 0, 1), (1, 1, 0)), ((-(48**0.5), 4.0, 0.0), (-(48**0.5), -4.0, 0.0)),
+        UniformState(tuple(x0), tuple(hi)), duration=1.0, settings={"disturbance_scale": "random"},
+    )
+
+
+# (id, kwargs, envs, agent steps): episodes ending at several control steps of one agent step
+# (cart-pole: falls and truncation, one inner layout; USV: divergences, "termination" masked)
+LAZY_CASES = {
+    "cartpole": ("smc_gym/CartPoleResidual-v0",
+                 dict(scale=100.0, agent_period=5, duration=0.53, scenario="cartpole_paper_case1_train"), 8, 60),
+    "usv": ("smc_gym/USVFormationResidual-v0", dict(scale=1e5, agent_period=5, scenario="edge"), 4, 20),
+}
+
+
+def _recorded_run(rid, kw, n, steps, mode):
+    if kw.get("scenario") == "edge":
+        kw = {**kw, "scenario": _usv_edge_scenario()}
+    venv = gym.make_vec(rid, num_envs=n, vectorization_mode="vector_entry_point", autoreset_mode=mode, **kw)
+    venv.reset(seed=3)
+    rng = np.random.default_rng(1)
+    m = venv.single_action_space.shape[0]
+    out, done = [], np.zeros(n, dtype=bool)
+    for t in range(steps):
+        if mode is AutoresetMode.DISABLED and done.any() and t % 4:  # frozen envs every 4th step
+            out.append(copy.deepcopy(venv.reset(options={"reset_mask": done})))
+        a = (rng.uniform(-1, 1, (n, m)) * np.linspace(0, 1, n)[:, None]).astype(np.float32)
+        out.append(copy.deepcopy(venv.step(a)))
+        done = out[-1][2] | out[-1][3]
+    return out
+
+
+@pytest.mark.parametrize("mode", MODES, ids=lambda m: m.value)
+@pytest.mark.parametrize("case", list(LAZY_CASES))
+def test_infos_equal_the_per_control_step_merges(case, mode, monkeypatch):
+    """The whole step's outputs (infos, final_info, reset rows) equal those of the previous
+    implementation (:class:`_EveryStepInfos` in place of ``_LastInfos``) bit for bit, on runs
+    whose agent steps see envs end at several different control steps."""
+    rid, kw, n, steps = LAZY_CASES[case]
+    seen = []
+
+    class Spy(rv._LastInfos):
+        def add(self, step_info, alive, ended):
+            self.ends = getattr(self, "ends", 0) + bool(ended.any())
+            super().add(step_info, alive, ended)
+
+        def result(self, alive):
+            seen.append((getattr(self, "ends", 0), self.every_step, bool(alive.any())))
+            return super().result(alive)
+
+    monkeypatch.setattr(rv, "_LastInfos", Spy)
+    lazy = _recorded_run(rid, kw, n, steps, mode)
+    monkeypatch.setattr(rv, "_LastInfos", _EveryStepInfos)
+    eager = _recorded_run(rid, kw, n, steps, mode)
+    assert len(lazy) == len(eager)
+    for t, (a, b) in enumerate(zip(lazy, eager)):
+        for x, y in zip(a[:-1], b[:-1]):
+            assert x.dtype == y.dtype
+            np.testing.assert_array_equal(x, y, err_msg=f"agent step {t}")
+        _assert_same_info(a[-1], b[-1], f"agent step {t}")
+    # the runs are what they claim: ends at >= 2 control steps of an agent step, with survivors
+    assert any(ends >= 2 and survivors for ends, _, survivors in seen), seen
+    if case == "usv":  # divergences: the "termination" key masked to one env, merged every step
+        assert any(every for _, every, _ in seen)
+    else:  # one inner layout: the lazy merges throughout
+        assert not any(every for _, every, _ in seen)

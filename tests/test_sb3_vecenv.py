@@ -14,7 +14,7 @@ from gymnasium.vector.utils import batch_space
 from stable_baselines3.common.monitor import Monitor
 from stable_baselines3.common.vec_env import DummyVecEnv, VecMonitor, VecNormalize
 
-from train.vec_env import SB3VecEnv
+from train.vec_env import SB3VecEnv, _plain, unpack_info, unpack_infos
 
 SAME = AutoresetMode.SAME_STEP
 
@@ -439,6 +439,102 @@ def test_attributes_over_native_vector_env():
     assert done[1] and infos[1]["episode"]["l"] == 4 and "episode" not in infos[2]
     assert infos[1]["episode"]["r"] == pytest.approx(sum(range(1, 5)))
     assert "episode" not in wrapped.reset_infos[1]
+
+
+# --------------------------------------------- unpacking a vector info, key by key
+def _unpack_env_by_env(info: dict, index: int, num_envs: int) -> dict:
+    """The previous implementation of ``unpack_info`` (one env at a time), as the reference."""
+    out = {}
+    for key, value in info.items():
+        if isinstance(key, str) and key.startswith("_") and key[1:] in info:
+            continue
+        mask = info.get(f"_{key}") if isinstance(key, str) else None
+        if mask is not None and not bool(np.asarray(mask)[index]):
+            continue
+        if isinstance(value, dict):
+            out[key] = _unpack_env_by_env(value, index, num_envs)
+        elif isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == num_envs:
+            out[key] = _plain(value[index])
+        else:
+            out[key] = _plain(value)
+    return out
+
+
+def _random_vector_info(rng: np.random.Generator, n: int, depth: int = 0) -> dict:
+    def mask():
+        masks = [np.ones(n, bool), rng.random(n) < 0.5, np.zeros(n, bool), (rng.random(n) < 0.5).astype(int)]
+        return masks[rng.integers(len(masks))]
+
+    info = {
+        "t": rng.normal(size=n), "k": rng.integers(0, 9, n), "ok": rng.random(n) < 0.5,
+        "f32": rng.normal(size=n).astype(np.float32), "state": rng.normal(size=(n, 3)),
+        "img": rng.integers(0, 255, (n, 2, 2), dtype=np.uint8), "empty": np.zeros((n, 0)),
+        "why": np.array([rng.choice(["bounds", None]) for _ in range(n)], dtype=object),
+        "obs": np.array([rng.normal(size=2) if rng.random() < 0.7 else None for _ in range(n)] + [0], dtype=object)[:n],
+        "shared": rng.normal(size=n + 1), "scalar": np.float64(rng.normal()), "py": 3, "lst": [1, [2]],
+        "_orphan": rng.normal(size=n), 7: "non-str key",
+    }
+    for key in rng.choice([k for k in info if isinstance(k, str) and not k.startswith("_")], size=5, replace=False):
+        info[f"_{key}"] = mask()
+    if depth < 2:
+        info["agents"] = {"a": _random_vector_info(rng, n, depth + 1), "b": _random_vector_info(rng, n, depth + 1)}
+        info["_agents"] = mask()
+    return info
+
+
+def _assert_identical(a, b, where=""):
+    """The same keys in order, and values of the same types, dtypes and contents."""
+    assert list(a) == list(b), where
+    for k in a:
+        x, y = a[k], b[k]
+        assert type(x) is type(y), (where, k, type(x), type(y))
+        if isinstance(x, dict):
+            _assert_identical(x, y, f"{where}/{k}")
+        elif isinstance(x, np.ndarray):
+            assert x.dtype == y.dtype and x.shape == y.shape, (where, k)
+            np.testing.assert_array_equal(x, y, err_msg=f"{where}/{k}")
+        else:
+            assert x == y, (where, k)
+
+
+def _arrays(d):
+    for v in d.values():
+        if isinstance(v, dict):
+            yield from _arrays(v)
+        elif isinstance(v, np.ndarray):
+            yield v
+            if v.dtype == object:  # and the arrays it holds
+                yield from (e for e in v.ravel() if isinstance(e, np.ndarray))
+
+
+def test_unpack_infos_equals_unpacking_env_by_env():
+    """``unpack_infos`` (key by key over the batch) gives exactly the per-env dicts of the
+    previous env-by-env unpacking: keys and their order, masks (all, some, none, int masks),
+    nested dicts, Python scalars for NumPy ones, object arrays, values without a batch axis;
+    every array an own copy, sharing memory with neither the vector info nor another env."""
+    rng = np.random.default_rng(0)
+    for trial in range(60):
+        n = int(rng.integers(1, 7))
+        info = _random_vector_info(rng, n)
+        got = unpack_infos(info, n)
+        assert len(got) == n
+        for i in range(n):
+            _assert_identical(got[i], _unpack_env_by_env(info, i, n), f"trial {trial}, env {i}")
+            _assert_identical(unpack_info(info, i, n), got[i])
+        rows = rng.permutation(n)[: max(1, n // 2)].tolist()
+        for i, d in zip(rows, unpack_infos(info, n, rows)):
+            _assert_identical(d, _unpack_env_by_env(info, i, n), f"trial {trial}, rows {rows}")
+        source = list(_arrays(info))
+        handed = [a for d in got for a in _arrays(d)]
+        for j, a in enumerate(handed):
+            assert not any(np.shares_memory(a, s) for s in source)
+            assert not any(np.shares_memory(a, b) for b in handed[j + 1:])
+    # and SB3VecEnv hands them out: a row is its own, writing to it changes no other env's
+    env = SB3VecEnv(CounterVectorEnv(4))
+    env.reset()
+    _, _, _, infos = env.step(np.zeros((4, 1), np.float32))
+    infos[0]["vec"][:] = -1.0
+    assert infos[1]["vec"].tolist() == [1.0, 2.0] and type(infos[1]["k"]) is int
 
 
 # -------------------------------------------------------------- PPO, bit for bit

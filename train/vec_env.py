@@ -35,7 +35,10 @@ into one dict per env: key ``k`` is in ``infos[i]`` iff its mask ``info["_k"][i]
 a key without a mask (native batched envs often return plain ``(N, ...)`` arrays) is given
 to every env, ``value[i]`` if it is an array with a leading axis N, else the value itself.
 NumPy scalars become Python scalars (``.item()``), so an env's ``{"k": 3}`` is ``3`` again
-after Gymnasium's batching, as in ``DummyVecEnv``; array entries are copied. One exception to
+after Gymnasium's batching, as in ``DummyVecEnv``; array entries are copied (the rows of an
+``(N, ...)`` array are rows of one copy made for the step, so no env's array shares memory with
+the vector env or another env's). The unpacking goes key by key over the batch (one
+``.tolist()`` per ``(N,)`` array, one copy per ``(N, ...)`` array), not env by env. One exception to
 "the top-level info of an ended env is its reset info": an ``"episode"`` entry there (vector
 wrappers such as ``gymnasium.wrappers.vector.RecordEpisodeStatistics`` write the finished
 episode's statistics at the top level even in SAME_STEP mode) goes to ``infos[i]``, where
@@ -88,7 +91,7 @@ from stable_baselines3.common.vec_env.base_vec_env import (
     VecEnvStepReturn,
 )
 
-__all__ = ["SB3VecEnv", "unpack_info"]
+__all__ = ["SB3VecEnv", "unpack_info", "unpack_infos"]
 
 _ARRAY_SPACES = (spaces.Box, spaces.Discrete, spaces.MultiDiscrete, spaces.MultiBinary)
 _FINAL_KEYS = ("final_obs", "_final_obs", "final_info", "_final_info")
@@ -127,27 +130,70 @@ def _plain(value: Any) -> Any:
     return copy.deepcopy(value)
 
 
-def unpack_info(info: dict[str, Any], index: int, num_envs: int) -> dict[str, Any]:
-    """Env ``index``'s dict out of a Gymnasium vector info (dict of arrays with ``_key`` masks).
+def _column(value: Any, rows: list[int], whole: bool, num_envs: int) -> list[Any]:
+    """Envs ``rows``' values of one vector info entry (not a dict): row ``i`` of an array with
+    leading axis ``num_envs`` (NumPy scalars as Python scalars, arrays copied), any other value
+    copied per env; the same values as ``_plain(value[i])`` / ``_plain(value)`` env by env.
+    ``whole``: ``rows`` is every env in order."""
+    if not (isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == num_envs):
+        return [_plain(value) for _ in rows]
+    if value.dtype == object:  # arbitrary Python objects (final_obs-like): each detached
+        return [_plain(value[i]) for i in rows]
+    if value.ndim == 1:
+        items = value.tolist()  # the Python scalars .item() gives, in one call
+        return items if whole else [items[i] for i in rows]
+    return list(value.copy() if whole else value[rows])  # rows of one fresh copy
 
-    ``k`` is included iff ``info["_k"][index]`` (no mask: always); nested dicts recurse; an
-    array value with leading axis ``num_envs`` gives its row ``index``, any other value is
-    the same for every env. The masks themselves are not copied.
+
+def unpack_infos(
+    info: dict[str, Any], num_envs: int, rows: list[int] | None = None
+) -> list[dict[str, Any]]:
+    """Envs ``rows``' dicts (default: all, in order) out of a Gymnasium vector info.
+
+    The vector info is a dict of arrays with ``_key`` masks: ``k`` is in env i's dict iff
+    ``info["_k"][i]`` (no mask: always); nested dicts recurse; an array value with leading
+    axis ``num_envs`` gives its row i, any other value is the same for every env (copied per
+    env). The masks themselves are not copied. Exactly ``[unpack_info(info, i, num_envs) for
+    i in rows]``, computed key by key over the batch.
     """
-    out: dict[str, Any] = {}
+    whole = rows is None or list(rows) == list(range(num_envs))
+    rows = list(range(num_envs)) if rows is None else [int(i) for i in rows]
+    keys: list[Any] = []
+    cols: list[tuple[list[int] | None, list[Any]]] = []  # (positions in rows or None: all, values)
     for key, value in info.items():
         if isinstance(key, str) and key.startswith("_") and key[1:] in info:
             continue  # the mask of info[key[1:]]
         mask = info.get(f"_{key}") if isinstance(key, str) else None
-        if mask is not None and not bool(np.asarray(mask)[index]):
-            continue
+        at = None
+        if mask is not None:
+            m = np.asarray(mask)
+            m = m if whole else m[rows]
+            if not (m.dtype == np.bool_ and m.all()):
+                flags = m.tolist()
+                if not all(flags):
+                    at = [p for p, f in enumerate(flags) if f]
+                    if not at:
+                        continue
+        sub, sub_whole = (rows, whole) if at is None else ([rows[p] for p in at], False)
         if isinstance(value, dict):
-            out[key] = unpack_info(value, index, num_envs)
-        elif isinstance(value, np.ndarray) and value.ndim >= 1 and value.shape[0] == num_envs:
-            out[key] = _plain(value[index])
+            cols.append((at, unpack_infos(value, num_envs, sub)))
         else:
-            out[key] = _plain(value)
+            cols.append((at, _column(value, sub, sub_whole, num_envs)))
+        keys.append(key)
+    if not keys:
+        return [{} for _ in rows]
+    if all(at is None for at, _ in cols):  # every key for every env: one dict per env at once
+        return [dict(zip(keys, values)) for values in zip(*(col for _, col in cols))]
+    out: list[dict[str, Any]] = [{} for _ in rows]
+    for key, (at, col) in zip(keys, cols):
+        for p, v in zip(range(len(rows)) if at is None else at, col):
+            out[p][key] = v
     return out
+
+
+def unpack_info(info: dict[str, Any], index: int, num_envs: int) -> dict[str, Any]:
+    """Env ``index``'s dict out of a Gymnasium vector info (see :func:`unpack_infos`)."""
+    return unpack_infos(info, num_envs, [index])[0]
 
 
 def _layers(vector_env: VectorEnv) -> list[VectorEnv]:
@@ -229,7 +275,7 @@ class SB3VecEnv(VecEnv):
     def reset(self) -> VecEnvObs:
         obs, info = self.vector_env.reset(**self._reset_kwargs())
         self._stepping_async = False
-        self.reset_infos = [unpack_info(info, i, self.num_envs) for i in range(self.num_envs)]
+        self.reset_infos = unpack_infos(info, self.num_envs)
         # seeds and options are only used once (as DummyVecEnv)
         self._reset_seeds()
         self._reset_options()
@@ -259,32 +305,41 @@ class SB3VecEnv(VecEnv):
         trunc = np.asarray(trunc, dtype=bool).reshape(N)
         dones = term | trunc
         top = {k: v for k, v in info.items() if k not in _FINAL_KEYS}
-        final_obs, final_obs_mask = info.get("final_obs"), info.get("_final_obs")
-        final_info, final_info_mask = info.get("final_info", {}), info.get("_final_info")
-        infos: list[dict[str, Any]] = []
-        for i in range(N):
-            now = unpack_info(top, i, N)
-            if dones[i]:
-                if final_obs is None or (final_obs_mask is not None and not final_obs_mask[i]):
-                    raise RuntimeError(
-                        f"{self.vector_env!r}: env {i} ended but info has no final_obs for it "
-                        "(not SAME_STEP autoreset semantics)"
-                    )
-                has_final = final_info_mask is None or bool(final_info_mask[i])
-                env_info = unpack_info(final_info, i, N) if has_final else {}
-                if "episode" in now and "episode" not in env_info:
-                    # episode statistics (gymnasium's vector RecordEpisodeStatistics) describe
-                    # the episode that ended, not the new one: SB3 reads them in infos[i]
-                    env_info["episode"] = now.pop("episode")
-                env_info["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
-                env_info["terminal_observation"] = _plain(final_obs[i])
-                self.reset_infos[i] = now
-            else:
-                env_info = now
+        infos = unpack_infos(top, N)
+        if dones.any():
+            self._end_episodes(infos, info, term, trunc, np.flatnonzero(dones).tolist())
+        for env_info, done in zip(infos, dones.tolist()):
+            if not done:
                 env_info["TimeLimit.truncated"] = False
-            infos.append(env_info)
         rewards = np.asarray(rew).reshape(N).astype(np.float32)  # DummyVecEnv's float32 buffer
         return self._obs(obs), rewards, dones, infos
+
+    def _end_episodes(self, infos: list, info: dict, term: np.ndarray, trunc: np.ndarray, ended: list[int]) -> None:
+        """``infos[i]`` for the envs ``ended`` that ended at this step: their final info (+
+        ``"episode"``, ``"TimeLimit.truncated"``, ``"terminal_observation"``); their unpacked
+        top-level info (the next episode's reset info) goes to ``self.reset_infos[i]``."""
+        N = self.num_envs
+        final_obs, final_obs_mask = info.get("final_obs"), info.get("_final_obs")
+        final_info, final_info_mask = info.get("final_info", {}), info.get("_final_info")
+        for i in ended:
+            if final_obs is None or (final_obs_mask is not None and not final_obs_mask[i]):
+                raise RuntimeError(
+                    f"{self.vector_env!r}: env {i} ended but info has no final_obs for it "
+                    "(not SAME_STEP autoreset semantics)"
+                )
+        with_final = [i for i in ended if final_info_mask is None or bool(final_info_mask[i])]
+        finals = dict(zip(with_final, unpack_infos(final_info, N, with_final)))
+        for i in ended:
+            now = infos[i]
+            env_info = finals.get(i, {})
+            if "episode" in now and "episode" not in env_info:
+                # episode statistics (gymnasium's vector RecordEpisodeStatistics) describe
+                # the episode that ended, not the new one: SB3 reads them in infos[i]
+                env_info["episode"] = now.pop("episode")
+            env_info["TimeLimit.truncated"] = bool(trunc[i] and not term[i])
+            env_info["terminal_observation"] = _plain(final_obs[i])
+            self.reset_infos[i] = now
+            infos[i] = env_info
 
     def close(self) -> None:
         self.vector_env.close()

@@ -56,6 +56,82 @@ _merge = BatchStep.merge_infos  # vector infos: rows from one, the others from a
 _masked = BatchStep.masked_infos  # vector infos restricted to rows (Gymnasium's final_info)
 
 
+def _layout(info: dict, n: int) -> tuple | None:
+    """The layout of a vector info (its keys in order, each value's dtype and shape, nested
+    dicts recursively) when every value is an ``(n, ...)`` array and every ``_key`` mask is
+    all true; None otherwise.
+
+    :meth:`BatchStep.merge_infos` of infos of one such layout only picks rows (the result has
+    the same layout, masks all true): the row of env i is that of the last info merged in
+    for it, whatever the order of the merges."""
+    out = []
+    for key, value in info.items():
+        if isinstance(value, dict):
+            sub = _layout(value, n)
+            if sub is None:
+                return None
+            out.append((key, sub))
+            continue
+        if type(value) is not np.ndarray or value.shape[:1] != (n,):
+            return None
+        if isinstance(key, str) and key.startswith("_") and key[1:] in info and not (
+            value.dtype == np.bool_ and value.all()
+        ):
+            return None  # a mask with an env off
+        out.append((key, value.dtype, value.shape))
+    return tuple(out)
+
+
+class _LastInfos:
+    """Each env's inner info of its last control step of an agent step, as vector infos.
+
+    The rule (what the batched residual hands out): env i's rows are those of the last
+    control step it was alive at; the envs not alive at the agent step's start (frozen,
+    resetting) take those of the first control step at which an env ended, or of the last
+    one when none ended; the key layout is that of :meth:`BatchStep.merge_infos` merging each
+    control step's info into the previous ones for the envs alive at it, from the first
+    control step an env ended at on.
+
+    Merging only where it changes a row gives the same infos, bit for bit, while the control
+    steps' infos have one :func:`_layout`: the info of a control step where envs ended is
+    merged for those envs only, the last one once at the end (a step without an end costs
+    nothing). Another layout (a key or an env's mask missing at some control step, e.g. the
+    USV's ``"termination"`` of a diverged env) switches to merging at every control step, as
+    the rule states it.
+    """
+
+    def __init__(self, n: int) -> None:
+        self.n = n
+        self.info: dict | None = None  # the merged infos (None: no env has ended yet)
+        self.last: dict | None = None  # the last control step's info
+        self.layout: tuple | None = None
+        self.every_step = False
+
+    def add(self, step_info: dict, alive: np.ndarray, ended: np.ndarray) -> None:
+        """The inner info of a control step; ``alive`` the envs that stepped, ``ended`` those
+        of them whose episode ended at it."""
+        if self.every_step:
+            self.info = _merge(self.info, step_info, alive)
+        elif self.info is None:
+            if ended.any():
+                self.info, self.layout = step_info, _layout(step_info, self.n)
+                self.every_step = self.layout is None
+        elif _layout(step_info, self.n) != self.layout:  # from here on, the rule literally
+            # (self.info's rows of the alive envs are older ones of the one layout: replaced here)
+            self.info, self.every_step = _merge(self.info, step_info, alive), True
+        elif ended.any():
+            self.info = _merge(self.info, step_info, ended)
+        self.last = step_info
+
+    def result(self, alive: np.ndarray) -> dict:
+        """The infos handed out; ``alive`` the envs still alive after the last control step."""
+        if self.info is None:
+            return self.last
+        if self.every_step or self.last is self.info or not alive.any():
+            return self.info
+        return _merge(self.info, self.last, alive)
+
+
 class ResidualVectorSMC(VectorEnv):
     """Residual-RL vector env card: N agents correct a batched sliding-mode controller.
 
@@ -165,13 +241,12 @@ class ResidualVectorSMC(VectorEnv):
         N, mode = self.num_envs, self.autoreset_mode
         pending = self._done.copy()  # ended at an earlier call: reset now (NEXT_STEP) or frozen
         frozen = pending if mode is AutoresetMode.DISABLED else np.zeros(N, dtype=bool)
-        start = ~pending
-        alive = start
+        alive = ~pending
         stepped = np.zeros(N, dtype=bool)
         total = np.zeros(N)
         terminated, truncated = self._ended[0] & frozen, self._ended[1] & frozen  # kept while frozen
         base_action = np.zeros_like(self._u_base)
-        info: dict = {}
+        infos = _LastInfos(N)
         for j in range(self.agent_period):
             if j and not alive.any():
                 break  # every env ended in this agent step (a first call steps the frozen ones: info)
@@ -182,14 +257,14 @@ class ResidualVectorSMC(VectorEnv):
             terminated = np.where(alive, te, terminated)
             truncated = np.where(alive, tr, truncated)
             base_action = np.where(col, self._u_base, base_action)
-            # while no env has ended in this agent step, the inner info is every row's (the idle
-            # rows' describe the same frozen state at every call); after, the ended rows are kept
-            info = step_info if (alive == start).all() else _merge(info, step_info, alive)
+            ends = te | tr
+            infos.add(step_info, alive, alive & ends)
             self._obs = np.where(col, obs, self._obs)
             u_next = np.asarray(self.base_policy.act(self._obs), dtype=np.float64)
             self._u_base = np.where(col, u_next, self._u_base)
             stepped |= alive
-            alive = alive & ~(te | tr)
+            alive = alive & ~ends
+        info = infos.result(alive)
         info["base_action"] = base_action
         if not stepped.all():
             info["_base_action"] = stepped
