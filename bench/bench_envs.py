@@ -422,6 +422,10 @@ def main(argv=None) -> int:
                 lines.append(f"| {env_id} | {name} | {m['single']:,.0f} | {m['single ratio']:.3f} | "
                              f"{m['single+baseline']:,.0f} | {m['single+baseline ratio']:.3f} | {first} |")
     lines += ["", *target_lines(rows, peer1, peerN, factors)]
+    training = Path(__file__).with_name("results_training.md")  # python -m bench.bench_training's last run
+    if training.exists():
+        lines += ["", "Training throughput (measured with `python -m bench.bench_training`, commands below; copied from "
+                  "bench/results_training.md):", "", *training.read_text().splitlines()[1:]]
     text = "\n".join(lines) + "\n"
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
