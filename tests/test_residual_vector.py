@@ -189,23 +189,42 @@ def test_zero_residual_is_the_batched_base(rid):
     assert ends > 0 or period > 1
 
 
-def test_sb3_ppo_learns_on_the_batched_residual_env():
+ALGO_KW = {  # a few thousand agent steps each, small batches: a smoke test of learning, not of quality
+    "ppo": dict(n_steps=128, batch_size=256, n_epochs=2),
+    "sac": dict(learning_starts=512, batch_size=64, train_freq=1, gradient_steps=1, buffer_size=4096),
+    "td3": dict(learning_starts=512, batch_size=64, train_freq=1, gradient_steps=1, buffer_size=4096),
+}
+
+
+@pytest.mark.parametrize("algo", list(ALGO_KW))
+@pytest.mark.parametrize("env_id", list(CASES))
+def test_sb3_learns_on_every_batched_residual_env(env_id, algo):
+    """PPO, SAC and TD3 train a few thousand agent steps through SB3VecEnv on every batched
+    residual id (episodes end and autoreset inside, short durations), and the weights move."""
+    import stable_baselines3 as sb3
     import torch
-    from stable_baselines3 import PPO
 
     from train.vec_env import SB3VecEnv
 
     torch.set_num_threads(1)
-    venv = gym.make_vec("smc_gym/CartPoleResidual-v0", num_envs=4, vectorization_mode="vector_entry_point",
-                        autoreset_mode=AutoresetMode.SAME_STEP, duration=0.5)
-    env = SB3VecEnv(venv)
-    model = PPO("MlpPolicy", env, n_steps=128, batch_size=128, n_epochs=1, seed=0, device="cpu")
-    model.learn(512)
-    assert model.num_timesteps == 512
+    n, steps = (8, 2048) if algo == "ppo" else (16, 2048)  # off-policy: one gradient step per 16 agent steps
+    venv = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
+                        autoreset_mode=AutoresetMode.SAME_STEP, duration=0.3)
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    env = VecMonitor(SB3VecEnv(venv))
+    model = getattr(sb3, algo.upper())("MlpPolicy", env, seed=0, device="cpu", **ALGO_KW[algo])
+    before = [p.detach().clone() for p in model.policy.parameters()]
+    model.learn(steps)
+    assert model.num_timesteps >= steps
+    after = list(model.policy.parameters())
+    assert all(torch.isfinite(p).all() for p in after)
+    assert any(not torch.equal(a, b) for a, b in zip(before, after)), "no weight moved"
+    assert model.ep_info_buffer is not None and len(model.ep_info_buffer) > 0  # episodes ended and were logged
     obs = env.reset()
     a, _ = model.predict(obs, deterministic=True)
     obs, r, dones, infos = env.step(a)
-    assert obs.shape == (4, 8) and np.isfinite(r).all() and len(infos) == 4
+    assert obs.shape == (n, *venv.single_observation_space.shape) and np.isfinite(r).all() and len(infos) == n
 
 
 # ----------------------------------------------------------------------------- own logic
