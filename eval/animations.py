@@ -133,21 +133,37 @@ def render_job(job: dict) -> tuple[str, dict | None, list[str]]:
             m = render_one(job["env_id"], job["plant"], job["scenario"], job["seed"], entry, Path(job["path"]),
                            job["quick"])
             m["fallbacks"] = errors
+            if job.get("job_key") is not None:
+                m["job_key"] = job["job_key"]
             return job["env_id"], m, errors
         except Exception as exc:  # noqa: BLE001 - the next entry
             errors.append(" ".join(f"{entry}: {type(exc).__name__}: {exc}".split())[:300])
     return job["env_id"], None, errors
 
 
+def job_key(job: dict, code: dict | None) -> str | None:
+    """What an animation depends on: the job (env, scenario, seed, candidate entries, quick)
+    and the code identity ``code`` (:func:`eval.planning.code_fingerprint`); None without one."""
+    if code is None:
+        return None
+    import hashlib
+
+    data = {k: v for k, v in job.items() if k != "path"} | {"code": code}
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()
+
+
 def write_animations(out: str | os.PathLike, quick: bool | None = None, warn=None, envs: dict | None = None,
-                     processes: int = 0) -> dict[str, dict]:
+                     processes: int = 0, code: dict | None = None) -> dict[str, dict]:
     """Write ``<out>/animations/<plant>.gif`` for every evaluated env (``envs``, else those of
     ``<out>/leaderboard.json``) and ``animations.json``; returns the metadata by env id.
     ``processes`` > 0 renders the envs in that many spawned processes (0: in this one). ``warn(msg)`` per env
-    without an animation."""
+    without an animation. With ``code`` (the code identity), an animation whose job and code
+    are those recorded with its existing GIF is kept as it is (a resumed run does not render
+    the same clip again); without, every one is rendered."""
     from eval.site_common import _registered
 
     out = Path(out)
+    previous = read_animations(out)
     if envs is None or quick is None:
         lb = json.loads((out / "leaderboard.json").read_text(encoding="utf-8"))
         envs = lb.get("envs", {}) if envs is None else envs
@@ -159,6 +175,14 @@ def write_animations(out: str | os.PathLike, quick: bool | None = None, warn=Non
     except FileNotFoundError:
         pass
     jobs = plan_jobs(envs, bool(quick), out, _registered())
+    kept: list[tuple[str, dict, list[str]]] = []
+    for j in list(jobs):
+        key = job_key(j, code)
+        old = previous.get(j["env_id"])
+        if key is not None and old is not None and old.get("job_key") == key and old.get("file") == Path(j["path"]).name:
+            kept.append((j["env_id"], old, []))
+            jobs.remove(j)
+        j["job_key"] = key
     if processes > 0 and jobs:
         import concurrent.futures as cf
         import multiprocessing as mp
@@ -168,6 +192,7 @@ def write_animations(out: str | os.PathLike, quick: bool | None = None, warn=Non
             done = list(pool.map(render_job, jobs))
     else:
         done = [render_job(j) for j in jobs]
+    done = kept + done
     meta: dict[str, dict] = {}
     for env_id, m, errors in done:
         if m is not None:

@@ -441,7 +441,7 @@ def run_leaderboard(cfg: LeaderboardConfig, progress: bool = True) -> Leaderboar
             from eval import animations
 
             animations.write_animations(out, quick=cfg.quick, warn=warn, envs=envs,
-                                        processes=max(1, workers - 1))
+                                        processes=max(1, workers - 1), code=fp)
             anim_wall[0] = time.perf_counter() - t_reports
         except Exception as exc:  # noqa: BLE001 - never a reason to fail the run
             anim_errors.append(exc)
