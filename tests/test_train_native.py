@@ -75,19 +75,25 @@ def test_cli_records_fps_progress_total_and_final_comparison(cli_run):
     assert f"{meta['fps']:,.0f} agent steps/s" in last[4]
 
 
-def test_sigterm_then_resume_is_bit_identical(cli_run, tmp_path, monkeypatch):
-    ref = cli_run[0]
-    out = tmp_path / "run"
-    orig, sent, replayed = ck.save_checkpoint, [], []
+def _sigterm_after_checkpoint(monkeypatch, steps: int) -> None:
+    """SIGTERM this process once, right after the first checkpoint at >= ``steps`` agent steps."""
+    orig, sent = ck.save_checkpoint, []
 
     def save_then_signal(model, run_dir, extra=None, keep=2, **kw):
         d = orig(model, run_dir, extra, keep, **kw)
-        if model.num_timesteps >= 512 and not sent:
+        if model.num_timesteps >= steps and not sent:
             sent.append(int(model.num_timesteps))
             os.kill(os.getpid(), signal.SIGTERM)
         return d
 
     monkeypatch.setattr(ck, "save_checkpoint", save_then_signal)
+
+
+def test_sigterm_then_resume_is_bit_identical(cli_run, tmp_path, monkeypatch):
+    ref = cli_run[0]
+    out = tmp_path / "run"
+    replayed = []
+    _sigterm_after_checkpoint(monkeypatch, 512)
     _, code = runner.train(_args(out), argv=["test"])
     monkeypatch.undo()
     assert code == 128 + signal.SIGTERM
@@ -223,16 +229,7 @@ def test_usv_native_sigterm_then_resume_is_bit_identical(tmp_path, monkeypatch):
 
     _, code = runner.train(args(tmp_path / "ref"), argv=["test"])
     assert code == 0
-    orig, sent = ck.save_checkpoint, []
-
-    def save_then_signal(model, run_dir, extra=None, keep=2, **kw):
-        d = orig(model, run_dir, extra, keep, **kw)
-        if model.num_timesteps >= 256 and not sent:
-            sent.append(int(model.num_timesteps))
-            os.kill(os.getpid(), signal.SIGTERM)
-        return d
-
-    monkeypatch.setattr(ck, "save_checkpoint", save_then_signal)
+    _sigterm_after_checkpoint(monkeypatch, 256)
     _, code = runner.train(args(tmp_path / "run"), argv=["test"])
     monkeypatch.undo()
     monkeypatch.setenv("SMC_GYM_JIT", "off")
