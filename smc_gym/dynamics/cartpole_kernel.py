@@ -1,4 +1,4 @@
-"""Compiled cart-pole plant step for a batch (numba): RK4 of :class:`smc_gym.dynamics.cartpole.CartPoleRHS`.
+"""Compiled cart-pole plant step (numba): RK4 of :class:`smc_gym.dynamics.cartpole.CartPoleRHS`.
 
 Imported only when :func:`smc_gym.jit.enabled` (numba installed, ``SMC_GYM_JIT`` not
 ``off``). Nothing here restates the plant: numba compiles the code of
@@ -7,10 +7,14 @@ namedtuple holding the same constants ``c``, with the float backend's ``sin``/``
 RK4 of :func:`smc_gym.dynamics.integrators.make_rk4_array`; this module glues them, one row
 per env (paper eqs. 1, 3 with the perturbation of docs/cartpole.md#disturbances-and-uncertainty
 at every RK4 stage). Same floats as the numpy path ``rk4(CartPoleRHS(p, us, ds, ARRAY).f, ...)``
-of the native vector env (``tests/test_batched_kernels.py``).
+of the native vector env (``tests/test_batched_kernels.py``). The single env runs the same
+kernel on a batch of one (:func:`make_stepper`): no second compiled function to load or compile,
+and the same floats as its pure-Python ``rk4(CartPoleRHS(p, us, ds).f, ...)``
+(``tests/test_cartpole_single_kernel.py``).
 
 Why: the cart-pole runs 10 RK4 sub-steps of 1 ms per 10 ms control step, 40 derivative
-evaluations of ~25 numpy calls each: at N = 64 the numpy RK4 is ~80 % of the batched step.
+evaluations of ~25 numpy calls each: at N = 64 the numpy RK4 is ~80 % of the batched step;
+on one env the 40 Python calls of ``f`` are ~60 us of a ~106 us step (~10 us compiled).
 """
 
 from __future__ import annotations
@@ -61,3 +65,31 @@ def make_batch_stepper(p: cp.CartPoleParams, us, ds, n: int, dt: float, n_sub: i
     states, t0 a float or (n,) times (s), u = [force (N): a float or (n,) array]; ``p`` the
     true parameters, ``us``/``ds`` the stacked episodes' uncertainty and disturbance scales."""
     return jit.BatchStepper(__name__, pack(p, us, ds, n), n, 1, dt, n_sub).step
+
+
+def make_stepper(p: cp.CartPoleParams, us: float, ds: float, dt: float, n_sub: int):
+    """``step(t0, x, u) -> x'`` (lists of 4 floats) for the single env's base step, the same
+    floats as ``rk4(CartPoleRHS(p, us, ds).f, t0, x, u, dt, n_sub)``: t0 (s), x = (theta,
+    thetadot, x_c, x_cdot) (rad, rad/s, m, m/s), u = [force (N)]; ``p`` the true parameters,
+    ``us``/``ds`` the episode's uncertainty and disturbance scales."""
+    return Stepper(pack(p, us, ds, 1), dt, n_sub).step
+
+
+class Stepper:
+    """:func:`make_stepper`'s ``step``: :data:`advance_batch` on a batch of one, through arrays
+    made once (filling them costs less than making them at every step). An object holding no
+    compiled function, so that an env holding it pickles and deep-copies; the kernel is a
+    module global, found again on loading."""
+
+    __slots__ = ("qc", "dt", "n_sub", "T", "X", "U")
+
+    def __init__(self, qc: tuple, dt: float, n_sub: int) -> None:
+        self.qc, self.dt, self.n_sub = qc, dt, n_sub
+        self.T, self.X, self.U = np.empty(1), np.empty((1, 4)), np.empty((1, 1))
+
+    def step(self, t0, x, u):
+        T, X, U = self.T, self.X, self.U
+        T[0] = t0
+        X[0] = x
+        U[0, 0] = u[0]
+        return advance_batch(T, X, U, self.dt, self.n_sub, self.qc)[0].tolist()

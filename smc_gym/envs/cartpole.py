@@ -36,7 +36,10 @@ class CartPoleEnv(SMCEnv):
     lost eq. 1 restored as in docs/cartpole.md#states-input-and-observation) and the cart equation
     of docs/cartpole.md#dynamics, in :mod:`smc_gym.dynamics.cartpole`. mc = 1 kg, m = 0.1 kg, l =
     0.5 m, g = 9.81 m/s^2. RK4 with ``substeps`` = 10 sub-steps per control period dt = 0.01 s, u
-    held (ZOH); Delta_f, Delta_g and d are evaluated at every RK4 stage.
+    held (ZOH); Delta_f, Delta_g and d are evaluated at every RK4 stage. With numba installed
+    (``pip install "smc-gym[fast]"``) the integration runs compiled from the same equations
+    (:class:`smc_gym.dynamics.cartpole.CartPoleRHS`) and gives the same floats
+    (:mod:`smc_gym.jit`; ``SMC_GYM_JIT``).
 
     ## Action Space
 
@@ -115,7 +118,7 @@ class CartPoleEnv(SMCEnv):
         self.l_d = 1.1  # disturbance bound known to the controllers (paper)
         lim = self.cfg["track_limit"]
         self._track_limit = None if lim in (None, math.inf) else lim  # None: no limit
-        self.jit = jit.enabled()  # compiled RK4 of the native vector env's plant (same floats), see smc_gym.jit
+        self.jit = jit.enabled()  # compiled RK4 of the plant, one env or a batch (same floats), see smc_gym.jit
 
     def action_high(self):
         return (U_MAX,)
@@ -130,6 +133,14 @@ class CartPoleEnv(SMCEnv):
 
     def _deriv_fn(self, ep, xp):
         return cp.make_rhs(self._true, ep.uncertainty_scale, ep.disturbance_scale, xp)
+
+    def _make_stepper(self, ep):
+        if not self.jit:
+            return None
+        from smc_gym.dynamics import cartpole_kernel  # imports numba: only when enabled
+
+        return cartpole_kernel.make_stepper(self._true, ep.uncertainty_scale, ep.disturbance_scale, self.dt,
+                                            self.substeps)
 
     def _make_batch_stepper(self, ep_b, n: int):
         if not self.jit:
