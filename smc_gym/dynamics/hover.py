@@ -219,6 +219,20 @@ def plant_deriv(t, x, tau, mass_on, q, xp=SCALAR) -> tuple:
     return rhs(x, tau, g, Jx, Jy + mass_on * dJ, Jz + mass_on * dJ, mass_on * magl, m22p, xp)
 
 
+class PlantInput(list):
+    """The body torque [tau_phi, tau_theta, tau_psi] (N m) the applied voltages produce.
+
+    A list (so it is exactly what ``info["control"]`` reports, 3 values) that also carries
+    the step's event decision ``mass_on`` (0/1, decided from t_k in the env's ``_actuate``)
+    into the derivative closure: RK4 evaluates the closure at stage times, which cannot tell
+    t_k + dt of step k from t_(k+1) of step k+1. ``memo``: None, or ``(t0, x, x')`` when the
+    compiled step (:mod:`smc_gym.dynamics.hover_kernel`) already advanced the state list x
+    from t0 (s) to x' in the same call as the actuators.
+    """
+
+    __slots__ = ("mass_on", "memo")
+
+
 class PlantRHS:
     """:func:`plant_deriv` with the episode's constants bound: ``PlantRHS(q, xp).f(t, x, u)``,
     u the env's plant input (3 torques with the step's ``mass_on`` as an attribute).
@@ -336,6 +350,41 @@ def allocate(T, tau_phi, tau_theta, tau_psi, l, Kf, Kt, yaw_sign=1.0) -> list:
     ap = tau_theta / (2.0 * l * Kf)
     ay = yaw_sign * tau_psi / (4.0 * Kt)
     return [t0 - ap + ay, t0 - ar - ay, t0 + ap + ay, t0 + ar - ay]
+
+
+def switched_on(t, t_on):
+    """1.0 for t >= t_on (s), else 0.0: an event decided once per step from t_k
+    (docs/hover.md#integration-and-event-timing); t_on = inf is never."""
+    return (t >= t_on) * 1.0
+
+
+def motor_voltages(v1, v2, v3, v4, t, vlim, t_off, failed, lag, p1, p2, p3, p4, xp=SCALAR) -> tuple:
+    """The applied voltages (V) of the commanded ones v1..v4, decided once at t = t_k (s)
+    (docs/hover.md#actuators, docs/hover.md#motor-failure): each clipped to +-``vlim`` (V;
+    inf: no clip), motor ``failed`` (0..3 = V1..V4) at 0 V for t >= ``t_off`` (s; inf: never),
+    then the first-order lag ``V = p + lag (v - p)`` from the previously applied p1..p4 (V),
+    ``lag = 1 - exp(-dt / tau)`` (negative: no lag)."""
+    if vlim < math.inf:
+        if xp.scalar:  # the float backend's clip (same values as min(max(v, -vlim), vlim), a NaN stays NaN)
+            clip, nl = xp.clip, -vlim
+            v1, v2, v3, v4 = clip(v1, nl, vlim), clip(v2, nl, vlim), clip(v3, nl, vlim), clip(v4, nl, vlim)
+        else:
+            lo, hi = xp.maximum, xp.minimum
+            v1, v2, v3, v4 = (hi(lo(v1, -vlim), vlim), hi(lo(v2, -vlim), vlim), hi(lo(v3, -vlim), vlim),
+                              hi(lo(v4, -vlim), vlim))
+    if t_off < math.inf:
+        on = 1.0 - switched_on(t, t_off)
+        if failed == 0:
+            v1 = v1 * on
+        elif failed == 1:
+            v2 = v2 * on
+        elif failed == 2:
+            v3 = v3 * on
+        else:
+            v4 = v4 * on
+    if lag >= 0.0:
+        v1, v2, v3, v4 = p1 + lag * (v1 - p1), p2 + lag * (v2 - p2), p3 + lag * (v3 - p3), p4 + lag * (v4 - p4)
+    return v1, v2, v3, v4
 
 
 def allocation_matrix(l, Kf, Kt, yaw_sign=1.0) -> list:

@@ -1,11 +1,15 @@
-"""Compiled hover plant step (numba): RK4 of :func:`smc_gym.dynamics.hover.plant_deriv`.
+"""Compiled hover plant step (numba): the actuators and the RK4 of
+:func:`smc_gym.dynamics.hover.plant_deriv`, for one env (:func:`plant_step`, :class:`Stepper`)
+or a batch (:func:`make_batch_stepper`).
 
 Imported only when :func:`smc_gym.jit.enabled` (numba installed, ``SMC_GYM_JIT`` not
 ``off``). Nothing here restates the plant: numba compiles :func:`~smc_gym.dynamics.hover.
-plant_deriv`, :func:`~smc_gym.dynamics.hover.rhs` and :func:`~smc_gym.dynamics.hover.
-pulse_torque` as they stand (:func:`smc_gym.jit.compiled_copies`, with the compiled float
-backend) and the RK4 of :func:`smc_gym.dynamics.integrators.make_rk4_array`; this module
-glues them. Same floats as the pure-Python path (``tests/test_jit.py``).
+plant_deriv`, :func:`~smc_gym.dynamics.hover.rhs`, :func:`~smc_gym.dynamics.hover.
+pulse_torque` and the actuator chain (:func:`~smc_gym.dynamics.hover.allocate`,
+:func:`~smc_gym.dynamics.hover.motor_voltages`, :func:`~smc_gym.dynamics.hover.body_torques`)
+as they stand (:func:`smc_gym.jit.compiled_copies`, with the compiled float backend) and the
+RK4 of :func:`smc_gym.dynamics.integrators.make_rk4_array`; this module glues them. Same
+floats as the pure-Python path (``tests/test_jit.py``, ``tests/test_hover_single_kernel.py``).
 """
 
 from __future__ import annotations
@@ -16,7 +20,10 @@ from smc_gym import jit
 from smc_gym.dynamics import hover
 from smc_gym.dynamics.integrators import make_rk4_array
 
-DERIV = jit.compiled_copies([hover.plant_deriv, hover.rhs, hover.pulse_torque])["plant_deriv"]
+_C = jit.compiled_copies([hover.plant_deriv, hover.rhs, hover.pulse_torque, hover.allocate, hover.motor_voltages,
+                          hover.switched_on, hover.body_torques])
+DERIV, ALLOCATE, MOTORS, SWITCHED_ON, BODY = (_C[k] for k in ("plant_deriv", "allocate", "motor_voltages", "switched_on",
+                                                               "body_torques"))
 XP = jit.float_backend()
 
 
@@ -34,20 +41,6 @@ def _f(t, X, U, q):
 _f_c = jit.njit(_f)
 # its own name: numba caches by function name, and the USV kernel compiles the same closure code
 _rows = jit.njit(jit.renamed(make_rk4_array(_f_c), "hover_rk4_rows"))
-
-
-def _advance(t0, x, u, dt, n_sub, q):
-    """x (6 floats) advanced from t0 by dt (s) in n_sub RK4 sub-steps under u = (tau, mass_on)."""
-    X = np.empty((1, 6))
-    for k in range(6):
-        X[0, k] = x[k]
-    U = np.empty((1, 4))
-    for k in range(4):
-        U[0, k] = u[k]
-    return _rows(t0, X, U, dt, n_sub, q)[0]
-
-
-advance = jit.njit(_advance)
 
 
 def _f_batch(t, X, U, q):
@@ -119,24 +112,82 @@ class BatchStepper:
         return advance_batch(T, np.ascontiguousarray(X.T), U, self.dt, self.n_sub, self.qc).T
 
 
-def make_stepper(q: tuple, dt: float, n_sub: int):
-    """``step(t0, x, u) -> x'`` (lists) for the env's base step: u is the PlantInput of
-    ``_actuate`` (3 torques and ``mass_on``); q = the episode's plant_constants (floats)."""
-    n = 11  # q's scalars, then the six pulse tuples
-    qc = tuple(float(v) if i != 9 else bool(v) for i, v in enumerate(q[:n])) + tuple(
-        tuple(float(v) for v in a) for a in q[n:])
-    return Stepper(qc, dt, n_sub).step
+def _plant_step(t0, x0, x1, x2, x3, x4, x5, a0, a1, a2, a3, p0, p1, p2, p3, A, C, P):
+    """One control step of the env's plant from t0 (s): its actuators (mode A[0] = 0: a = the
+    torque command (N m); 1: a = the motor voltages (V); 2: a = the plant input itself, tau
+    (3, N m) and mass_on), then RK4 over dt = A[11] (s) in n_sub = A[12] sub-steps. x: the
+    state (rad, rad/s); p: the previously applied voltages (V); A, C, P: :class:`Stepper`'s
+    constants (:func:`make_stepper`; floats and arrays only: numba types them fast). Returns
+    (tau (3, N m), mass_on, applied V (4, V), x' (6)), the floats of the env's Python path."""
+    mode = A[0]
+    if mode == 2.0:
+        tp, tt, ty, mass_on = a0, a1, a2, a3
+        v0, v1, v2, v3 = p0, p1, p2, p3
+    else:
+        ln, kf, kt, ys = A[2], A[3], A[4], A[5]
+        if mode == 0.0:
+            w = ALLOCATE(A[1], a0, a1, a2, ln, kf, kt, ys)
+            w0, w1, w2, w3 = w[0], w[1], w[2], w[3]
+        else:
+            w0, w1, w2, w3 = a0, a1, a2, a3
+        v0, v1, v2, v3 = MOTORS(w0, w1, w2, w3, t0, A[6], A[7], int(A[8]), A[9], p0, p1, p2, p3, XP)
+        b = BODY(v0, v1, v2, v3, ln, kf, kt, ys)
+        tp, tt, ty = b[1], b[2], b[3]
+        mass_on = SWITCHED_ON(t0, A[10])
+    X = np.empty((1, 6))
+    X[0, 0], X[0, 1], X[0, 2], X[0, 3], X[0, 4], X[0, 5] = x0, x1, x2, x3, x4, x5
+    U = np.empty((1, 4))
+    U[0, 0], U[0, 1], U[0, 2], U[0, 3] = tp, tt, ty, mass_on
+    q = (C[0], C[1], C[2], C[3], C[4], C[5], C[6], C[7], C[8], C[9] != 0.0, C[10], P[0], P[1], P[2], P[3], P[4], P[5])
+    y = _rows(t0, X, U, A[11], int(A[12]), q)[0]
+    return tp, tt, ty, mass_on, v0, v1, v2, v3, y[0], y[1], y[2], y[3], y[4], y[5]
+
+
+plant_step = jit.njit(_plant_step)
+
+
+def make_stepper(q: tuple, act: tuple, dt: float, n_sub: int):
+    """The env's compiled step (a :class:`Stepper`): q = the episode's plant_constants
+    (floats, pulse tuples), act = the actuator constants (mode 0 torque / 1 voltage command,
+    T_cmd (N), l (m), Kf (N/V), Kt (N m/V), yaw_sign, voltage limit (V), motor-off time (s),
+    failed motor (0..3), lag (-1: none), added-mass time (s); inf: never / no clip); dt (s),
+    n_sub: the control period and its RK4 sub-steps."""
+    C = np.array([float(v) for v in q[:11]])  # the pushes flag as 1.0 / 0.0
+    P = np.array([[float(v) for v in a] for a in q[11:]])  # (6, n_pulses), C-contiguous rows
+    A = np.array([float(v) for v in (*act, dt, n_sub)])
+    return Stepper(A, C, P)
 
 
 class Stepper:
-    """:func:`make_stepper`'s ``step``: an object (no compiled function inside), so that an env
-    holding it pickles; the compiled kernels are module globals, found again on loading."""
+    """The env's compiled plant step. ``actuate(t0, x, a, aux)`` is the env's ``_actuate`` on
+    its own state: actuators and RK4 in one :func:`plant_step` call, returning the
+    :class:`~smc_gym.dynamics.hover.PlantInput` (with the new state in its ``memo``) and aux
+    with the applied voltages; ``stepper(t0, x, u) -> x'`` (lists) is the base step's
+    integration, which hands out that memo (or, for any other input, runs the plant alone).
 
-    __slots__ = ("qc", "dt", "n_sub")
+    An object (no compiled function inside), so that an env holding it pickles; the compiled
+    kernels are module globals, found again on loading."""
 
-    def __init__(self, qc, dt, n_sub) -> None:
-        self.qc, self.dt, self.n_sub = qc, dt, n_sub
+    __slots__ = ("A", "A_plant", "C", "P", "voltage")
 
-    def step(self, t0, x, u):
-        return advance(t0, (x[0], x[1], x[2], x[3], x[4], x[5]), (u[0], u[1], u[2], u.mass_on), self.dt, self.n_sub,
-                       self.qc).tolist()
+    def __init__(self, A, C, P) -> None:
+        self.A, self.C, self.P = A, C, P
+        self.A_plant = A.copy()
+        self.A_plant[0] = 2.0
+        self.voltage = bool(A[0] == 1.0)
+
+    def actuate(self, t0, x, a, aux):
+        r = plant_step(t0, x[0], x[1], x[2], x[3], x[4], x[5], a[0], a[1], a[2], a[3] if self.voltage else 0.0,
+                       aux[6], aux[7], aux[8], aux[9], self.A, self.C, self.P)
+        u = hover.PlantInput(r[:3])
+        u.mass_on = r[3]
+        u.memo = (t0, x, list(r[8:]))
+        return u, [aux[0], aux[1], aux[2], aux[3], aux[4], aux[5], r[4], r[5], r[6], r[7]]
+
+    def __call__(self, t0, x, u):
+        m = u.memo
+        if m is not None and m[1] is x and m[0] == t0:
+            return m[2]
+        r = plant_step(t0, x[0], x[1], x[2], x[3], x[4], x[5], u[0], u[1], u[2], u.mass_on, 0.0, 0.0, 0.0, 0.0,
+                       self.A_plant, self.C, self.P)
+        return list(r[8:])

@@ -29,16 +29,7 @@ FIXED_PUSHES = (
 E_SCALE = 5.0 * DEG  # tracking-error scale of the reward (rad)
 
 
-class PlantInput(list):
-    """The body torque [tau_phi, tau_theta, tau_psi] (N m) the applied voltages produce.
-
-    A list (so it is exactly what ``info["control"]`` reports, 3 values) that also carries
-    the step's event decision ``mass_on`` (0/1, decided from t_k in ``_actuate``) into the
-    derivative closure: RK4 evaluates the closure at stage times, which cannot tell
-    t_k + dt of step k from t_(k+1) of step k+1.
-    """
-
-    __slots__ = ("mass_on",)
+PlantInput = hv.PlantInput  # the plant input of _actuate (defined with the plant, the compiled step builds it too)
 
 
 @dataclass(frozen=True)
@@ -80,8 +71,10 @@ class QuanserHoverEnv(SMCEnv):
     l = 0.1969 m, Kf = 0.1188 N/V, Kt = 0.0036 N m/V (Quanser manual; paper Table 1's values
     with ``actuator_constants="paper_table1"``). RK4, one step per control period dt = 1 ms,
     voltages held (ZOH); pushes are evaluated at every RK4 stage, events once per step.
-    With numba installed (``pip install "smc-gym[fast]"``) the integration runs compiled from
-    the same equations (:func:`smc_gym.dynamics.hover.plant_deriv`) and gives the same floats
+    With numba installed (``pip install "smc-gym[fast]"``) the actuators and the integration
+    of a step run compiled in one call from the same equations
+    (:func:`smc_gym.dynamics.hover.motor_voltages`, :func:`smc_gym.dynamics.hover.plant_deriv`;
+    :func:`smc_gym.dynamics.hover_kernel.plant_step`) and give the same floats
     (:mod:`smc_gym.jit`; ``SMC_GYM_JIT``).
 
     ## Action Space
@@ -246,6 +239,13 @@ class QuanserHoverEnv(SMCEnv):
         self._t_off = None if c["motor_off_time"] in (None, math.inf) else c["motor_off_time"] - self._half
         self._t_mass = None if c["mass_time"] in (None, math.inf) else c["mass_time"] - self._half
         self._no_ext = not c["pushes"] and not any(c["gext_bias"])
+        # the same settings as floats for hv.motor_voltages and the compiled step (inf / -1: off)
+        inf = math.inf
+        self._vlim = inf if self.voltage_limit is None else self.voltage_limit
+        self._t_off_f = inf if self._t_off is None else self._t_off
+        self._t_mass_f = inf if self._t_mass is None else self._t_mass
+        self._lag_f = -1.0 if self._lag is None else self._lag
+        self._k_rate = None if self._a_rate is None else (1.0 - self._a_rate) / self.dt
         if self.cfg["push_window"][0] > self.cfg["push_window"][1]:
             raise ConfigError(f"{self.env_id}: push_window must be (a, b) with a <= b, got {self.cfg['push_window']}")
 
@@ -321,7 +321,10 @@ class QuanserHoverEnv(SMCEnv):
             return None
         from smc_gym.dynamics import hover_kernel  # imports numba: only when enabled
 
-        return hover_kernel.make_stepper(self._plant_constants(ep), self.dt, self.substeps)
+        p = self._nominal
+        act = (0.0 if self._torque_mode else 1.0, self._T_cmd, p.l, p.Kf, p.Kt, p.yaw_sign, self._vlim, self._t_off_f,
+               self._failed, self._lag_f, self._t_mass_f)
+        return hover_kernel.make_stepper(self._plant_constants(ep), act, self.dt, self.substeps)
 
     def _make_batch_stepper(self, ep_b, n: int):
         if not self.jit:
@@ -333,42 +336,31 @@ class QuanserHoverEnv(SMCEnv):
     def _actuate(self, u, t, aux, ep, xp):
         """Allocation, voltage clip, motor event and lag, decided once at t_k
         (docs/hover.md#thrust-and-torque-allocation, docs/hover.md#motor-failure,
-        docs/hover.md#actuators).
+        docs/hover.md#actuators; :func:`~smc_gym.dynamics.hover.motor_voltages`).
 
         aux = [Theta_m (3), Thetadot_m (3), applied V (4)]; returns the body torque of the
         applied voltages (a :class:`PlantInput`, with the added-mass decision) and aux with
-        the new applied voltages.
+        the new applied voltages. Compiled (the env's own step from its state): the actuators
+        and the plant's RK4 in one call, the new state kept in the PlantInput for the stepper.
         """
+        if xp is SCALAR and aux is getattr(self, "_aux", None) and self._stepper is not None:
+            return self._stepper.actuate(t, self._x, u, aux)
         p = self._nominal
         if self._torque_mode:
             V = hv.allocate(self._T_cmd, u[0], u[1], u[2], p.l, p.Kf, p.Kt, p.yaw_sign)
         else:
-            V = list(u)
-        vl = self.voltage_limit
-        if vl is not None:
-            # unrolled over the 4 motors (this hook runs every control step); on floats the
-            # backend's clip (same values as min(max(v, -vl), vl), a NaN stays NaN)
-            if xp is SCALAR:
-                clip, nl = xp.clip, -vl
-                V = [clip(V[0], nl, vl), clip(V[1], nl, vl), clip(V[2], nl, vl), clip(V[3], nl, vl)]
-            else:
-                lo, hi = xp.maximum, xp.minimum
-                V = [hi(lo(V[0], -vl), vl), hi(lo(V[1], -vl), vl), hi(lo(V[2], -vl), vl), hi(lo(V[3], -vl), vl)]
-        if self._t_off is not None:
-            i = self._failed
-            V[i] = V[i] * (1.0 - (t >= self._t_off) * 1.0)
-        if self._lag is not None:
-            k = self._lag
-            a6, a7, a8, a9 = aux[6], aux[7], aux[8], aux[9]
-            V = [a6 + k * (V[0] - a6), a7 + k * (V[1] - a7), a8 + k * (V[2] - a8), a9 + k * (V[3] - a9)]
+            V = u
+        V = hv.motor_voltages(V[0], V[1], V[2], V[3], t, self._vlim, self._t_off_f, self._failed, self._lag_f,
+                              aux[6], aux[7], aux[8], aux[9], xp)
         _, tp, tt, ty = hv.body_torques(V[0], V[1], V[2], V[3], p.l, p.Kf, p.Kt, p.yaw_sign)
         out = PlantInput((tp, tt, ty))
-        out.mass_on = 0.0 * t if self._t_mass is None else (t >= self._t_mass) * 1.0
-        return out, aux[:6] + V
+        out.mass_on = self._mass_on(t)
+        out.memo = None
+        return out, [aux[0], aux[1], aux[2], aux[3], aux[4], aux[5], V[0], V[1], V[2], V[3]]
 
     def _mass_on(self, t):
         """1.0 when the added mass is attached during the step starting at t (else 0.0)."""
-        return 0.0 * t if self._t_mass is None else (t >= self._t_mass) * 1.0
+        return 0.0 * t if self._t_mass is None else hv.switched_on(t, self._t_mass)
 
     # -------------------------------------------------------------------------- sensors
     def _init_aux(self, x, ep, noise, xp):
@@ -386,13 +378,13 @@ class QuanserHoverEnv(SMCEnv):
         a = self._a_rate
         if a is None:
             return [t0, t1, t2, x[3], x[4], x[5], aux[6], aux[7], aux[8], aux[9]]
-        k = (1.0 - a) / self.dt
+        k = self._k_rate  # (1 - a) / dt
         return [t0, t1, t2, a * aux[3] + k * (t0 - aux[0]), a * aux[4] + k * (t1 - aux[1]),
                 a * aux[5] + k * (t2 - aux[2]), aux[6], aux[7], aux[8], aux[9]]
 
     def _observe(self, t, x, aux, u, ref, ep, xp):
         r, rd, rdd = ref
-        return aux[0:6] + list(r) + list(rd) + list(rdd) + aux[6:10]
+        return [*aux[:6], *r, *rd, *rdd, *aux[6:]]
 
     # ----------------------------------------------------------------------------- task
     def _reward(self, t, x, u, u_prev, ref, ep, xp):
@@ -420,11 +412,13 @@ class QuanserHoverEnv(SMCEnv):
 
     def _extra_info(self):
         t = self._t
+        ep = self._ep
+        # the event flags of _mass_on / motor_voltages at t (inf: never)
         return {
-            "mass_attached": bool(self._mass_on(t)),
-            "motor_failed": self._t_off is not None and t >= self._t_off,
-            "inertia_scale": self._ep.inertia_scale,
-            "disturbance_scale": self._ep.disturbance_scale,
+            "mass_attached": t >= self._t_mass_f,
+            "motor_failed": t >= self._t_off_f,
+            "inertia_scale": ep.inertia_scale,
+            "disturbance_scale": ep.disturbance_scale,
         }
 
     def _draw(self, canvas):
