@@ -1,6 +1,7 @@
 """Steps per second of every smc_gym env next to gymnasium's CartPole-v1, measured in one run.
 
     python -m bench.bench_envs [--seconds 0.25] [--repeats 12] [--out bench/results.md] [--envs ...]
+        [--only all|single] [--first-repeats 5] [--cold-repeats 1] [--before TREE]
 
 For each env: single env through ``gym.make`` with a fixed action and with its paper
 baseline in the loop (the baseline's ``act`` counted), and the native vector env at
@@ -9,9 +10,18 @@ N = 1, 64, 1024 with and without the batched baseline. The peers, in the same pr
 ``CartPoleVectorEnv`` at N = 1024. Timings are medians of ``--repeats`` timed runs of at
 least ``--seconds`` each; every run is preceded by a run of its peer, and a ratio is the median
 of those paired ratios (a machine whose speed drifts during the run, as shared cores do, still
-gives fair ratios). With numba installed (the ``fast`` extra) the envs with compiled kernels
-(hover, USV) are also measured single with them forced on and off, with the wall time of a
-fresh process's first step, warm and cold numba cache (:mod:`smc_gym.jit`).
+gives fair ratios).
+
+Issue #22 (single-env speed): every env single with its compiled kernels (``SMC_GYM_JIT=on``,
+the ``fast`` extra) and in pure Python (``off``; read when an env or policy builds its kernels,
+so both run in this process), whether both give the same floats, and the targets table; the
+residual ids with their shipped residual policy (agent and control steps/s, the torch forward's
+share); a fresh process's first step per env + baseline (:mod:`bench.profile_step`), compiled
+and pure, numba's cache warm and cold, and with ``--before TREE`` another source tree's beside
+(``git archive HEAD smc_gym agents | tar -x -C TREE``). ``--only single`` skips the vector and
+PettingZoo tables. Issue #22's figures in ~4 minutes (all in ~7) on 2 cores:
+
+    python -m bench.bench_envs --seconds 0.25 --repeats 9 [--only single]
 """
 
 from __future__ import annotations
@@ -21,8 +31,6 @@ import json
 import os
 import platform
 import statistics
-import subprocess
-import sys
 import time
 from pathlib import Path
 
@@ -31,6 +39,7 @@ import numpy as np
 
 import agents
 import smc_gym
+from bench.profile_step import first_steps
 
 BASELINE = {
     "smc_gym/CartPole-v0": "cartpole/ftsmc_sta",
@@ -52,13 +61,9 @@ def _timed(fn, seconds: float) -> float:
 
 
 def _rate(fn, seconds: float, repeats: int, peer=None):
-    """Median calls/s of ``fn(n) -> steps done`` over ``repeats`` runs of >= ``seconds``.
-
-    With ``peer`` (a peer's run function) each run is preceded by a run of the peer and the
-    result is ``(median rate, median of the paired ratios)``: the ratio of each run to the
-    peer measured just before it, so that a machine whose speed drifts during the benchmark
-    (shared cores) still gives fair ratios.
-    """
+    """Median calls/s of ``fn(n) -> steps done`` over ``repeats`` runs of >= ``seconds``; with
+    ``peer`` (a peer's run function) each run follows a run of the peer and the result is
+    ``(median rate, median of the paired ratios)``, fair on a machine whose speed drifts."""
     fn(50)  # warm-up
     if peer is not None:
         peer(50)
@@ -74,26 +79,35 @@ def _rate(fn, seconds: float, repeats: int, peer=None):
     return statistics.median(rates), statistics.median(ratios)
 
 
-def single_rate(env_id: str, policy: str | None, seconds: float, repeats: int, peer=None):
-    env = gym.make(env_id)
-    obs, _ = env.reset(seed=0)
-    pol = agents.make_policy(policy, env) if policy else None
+def single_loop(env, pol, obs, act=None, after_reset=None):
+    """``run(n) -> n``: n control steps of ``env.step(act(obs))`` from ``obs`` (``act``: the
+    policy's ``act``, a zero action without a policy), resetting env and policy at episode
+    ends (then ``after_reset()``, if given); the one loop of the single-env figures."""
     a0 = np.zeros(env.action_space.shape)
+    act = act or (pol.act if pol else lambda _o: a0)
     state = {"obs": obs}
 
     def run(n):
         obs = state["obs"]
         for _ in range(n):
-            a = pol.act(obs) if pol else a0
-            obs, r, te, tr, _ = env.step(a)
+            obs, r, te, tr, _ = env.step(act(obs))
             if te or tr:
                 obs, _ = env.reset()
                 if pol:
                     pol.reset()
+                if after_reset is not None:
+                    after_reset()
         state["obs"] = obs
         return n
 
-    return _rate(run, seconds, repeats, peer)
+    return run
+
+
+def single_rate(env_id: str, policy: str | None, seconds: float, repeats: int, peer=None):
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=0)
+    pol = agents.make_policy(policy, env) if policy else None
+    return _rate(single_loop(env, pol, obs), seconds, repeats, peer)
 
 
 def vector_rate(env_id: str, n_envs: int, policy: str | None, seconds: float, repeats: int,
@@ -136,10 +150,6 @@ def peer_single_run():
     return run
 
 
-def peer_single(seconds: float, repeats: int) -> float:
-    return _rate(peer_single_run(), seconds, repeats)
-
-
 def peer_vector_run(n_envs: int):
     """Run function of the batched peer: gymnasium's CartPoleVectorEnv with N = n_envs."""
     from gymnasium.envs.classic_control.cartpole import CartPoleVectorEnv
@@ -157,10 +167,6 @@ def peer_vector_run(n_envs: int):
     return run
 
 
-def peer_vector(n_envs: int, seconds: float, repeats: int) -> float:
-    return _rate(peer_vector_run(n_envs), seconds, repeats)
-
-
 PEER_SIZES = (256, 1024, 4096)
 # Peer figures of the issue's reference machine class (quiet, medians; see
 # docs/performance.md#against-the-projects-speed-targets)
@@ -168,8 +174,7 @@ ANCHOR_SINGLE = 162_000.0  # CartPole-v1 through gym.make, steps/s
 ANCHOR_VECTOR = {256: 5.8e6, 4096: 24e6}  # CartPoleVectorEnv env-steps/s
 # Issue #8 targets: single env + baseline as a ratio to CartPole-v1; batched N = 1024 + baseline
 # in env-steps/s on the reference machine
-SINGLE_TARGETS = {"smc_gym/CartPole-v0": 0.1, "smc_gym/QTRAttitude-v0": 0.25,
-                  "smc_gym/QuanserHover3DOF-v0": 0.25, "smc_gym/USVFormation-v0": 0.1}
+SINGLE_TARGETS = {"smc_gym/CartPole-v0": 0.1, "smc_gym/QTRAttitude-v0": 0.25, "smc_gym/QuanserHover3DOF-v0": 0.25, "smc_gym/USVFormation-v0": 0.1}
 BATCH_TARGETS = {"smc_gym/CartPole-v0": 0.2e6, "smc_gym/QTRAttitude-v0": 1e6, "smc_gym/QuanserHover3DOF-v0": 1e6}
 
 
@@ -181,6 +186,8 @@ def machine_factors(peer1: float, peers_vec: dict) -> dict:
     geometric mean of the N = 256 and N = 4096 factors is used.
     """
     f = {"CartPole-v1": ANCHOR_SINGLE / peer1}
+    if not peers_vec:  # --only single: no batched peer measured
+        return f
     for n, v in ANCHOR_VECTOR.items():
         f[f"CartPoleVectorEnv N={n}"] = v / peers_vec[n]
     f["CartPoleVectorEnv N=1024 (geometric mean)"] = (f["CartPoleVectorEnv N=256"] * f["CartPoleVectorEnv N=4096"]) ** 0.5
@@ -188,13 +195,15 @@ def machine_factors(peer1: float, peers_vec: dict) -> dict:
 
 
 def target_lines(rows: list, peer1: float, peerN: float, factors: dict) -> list:
-    """Issue #8's targets next to this run's figures, raw and converted through the peers."""
-    f1024 = factors["CartPoleVectorEnv N=1024 (geometric mean)"]
-    out = ["Issue #8 targets. Single env: the target is a ratio to CartPole-v1 (paired runs, see above).",
-           "Batched: the targets are env-steps/s on the ANCHORS machine, which ran the peer",
-           f"CartPoleVectorEnv {f1024:.2f}x faster than this run did (N = 1024, interpolated between its",
-           "N = 256 and N = 4096 figures); so each batched target is also given as the same ratio to the peer.", "",
-           "| target | measured | ratio to peer | target as ratio | met |", "| --- | ---: | ---: | ---: | --- |"]
+    """Issue #8's targets next to this run's figures, raw and converted through the peers
+    (``peerN`` None: no batched figures, single-env targets only)."""
+    out = ["Issue #8 targets. Single env: the target is a ratio to CartPole-v1 (paired runs, see above)."]
+    if peerN is not None:
+        f1024 = factors["CartPoleVectorEnv N=1024 (geometric mean)"]
+        out += ["Batched: the targets are env-steps/s on the ANCHORS machine, which ran the peer",
+                f"CartPoleVectorEnv {f1024:.2f}x faster than this run did (N = 1024, interpolated between its",
+                "N = 256 and N = 4096 figures); so each batched target is also given as the same ratio to the peer."]
+    out += ["", "| target | measured | ratio to peer | target as ratio | met |", "| --- | ---: | ---: | ---: | --- |"]
     by = {row["env"]: row for row in rows if "error" not in row}
     for env_id, t in SINGLE_TARGETS.items():
         if env_id in by:
@@ -203,7 +212,7 @@ def target_lines(rows: list, peer1: float, peerN: float, factors: dict) -> list:
                        f"{'yes' if q >= t else 'no'} |")
     for env_id, t in BATCH_TARGETS.items():
         row = by.get(env_id, {})
-        if "N=1024+baseline" in row:
+        if "N=1024+baseline" in row and peerN is not None:
             v, q, tr = row["N=1024+baseline"], row["N=1024+baseline ratio"], t / (f1024 * peerN)
             out.append(f"| N = 1024 + baseline, {env_id} >= {t / 1e6:g} M/s (reference machine) | {v:,.0f} | "
                        f"{q:.3f} | {tr:.3f} | {'yes' if q >= tr else 'no'} as a ratio; "
@@ -252,54 +261,100 @@ def usv_parallel_rate(n: int, with_policy: bool, seconds: float, repeats: int, p
 
 
 USV_ID = "smc_gym/USVFormation-v0"
-JIT_ENVS = ("smc_gym/QuanserHover3DOF-v0", USV_ID)  # envs/baselines with compiled kernels (smc_gym.jit)
-FIRST_STEP = (
-    "import sys, time; t0 = time.perf_counter(); import gymnasium as gym, smc_gym, agents; "
-    "e = gym.make(sys.argv[1]); o, _ = e.reset(seed=0); p = agents.make_policy(sys.argv[2], e); e.step(p.act(o)); "
-    "print(time.perf_counter() - t0)"
-)
+JIT_ENVS = tuple(BASELINE)  # every env has compiled kernels (smc_gym.jit), on the env side or the baseline's
+# Issue #22: single env + its baseline through gym.make, compiled (the fast extra), ratio to CartPole-v1
+TARGETS_22 = {"smc_gym/CartPole-v0": 0.25, "smc_gym/QTRAttitude-v0": 0.5, "smc_gym/QuanserHover3DOF-v0": 0.5, USV_ID: 0.25}
+def trajectory_bytes(env_id: str, steps: int) -> bytes:
+    """The bytes of ``steps`` control steps of env + baseline from seed 0: observations,
+    rewards, flags and every float/array of ``info`` (a bitwise fingerprint of the path)."""
+    env = gym.make(env_id)
+    obs, _ = env.reset(seed=0)
+    pol = agents.make_policy(BASELINE[env_id], env)
+    parts = [obs]
+    for _ in range(steps):
+        obs, r, te, tr, info = env.step(pol.act(obs))
+        parts += [obs, [r, te, tr]] + [v for v in info.values() if isinstance(v, (float, np.ndarray))]
+        if te or tr:
+            break
+    return b"".join(np.asarray(p, dtype=np.float64).tobytes() for p in parts)
 
 
-def first_step_s(env_id: str, mode: str, repeats: int, cache_dir: str | None = None) -> float:
-    """Median wall time (s) of a fresh process's import + make + reset + baseline act + first
-    step; ``cache_dir``: numba's cache folder (an empty one measures a cold first run)."""
-    env = {**os.environ, "SMC_GYM_JIT": mode}
-    if cache_dir is not None:
-        env["NUMBA_CACHE_DIR"] = cache_dir
-    cmd = [sys.executable, "-c", FIRST_STEP, env_id, BASELINE[env_id]]
-    out = [float(subprocess.run(cmd, env=env, capture_output=True, text=True, check=True).stdout.strip().splitlines()[-1])
-           for _ in range(repeats)]
-    return statistics.median(out)
-
-
-def jit_rows(env_ids, seconds: float, repeats: int, peer) -> dict:
-    """Each env single, with its compiled kernels (smc_gym.jit) and in pure Python, and the
-    first-step latency: pure, compiled with a warm cache, compiled with a cold one."""
-    import tempfile
-
+def jit_rows(env_ids, seconds: float, repeats: int, peer, rows=()) -> dict:
+    """Each env single, with its compiled kernels (smc_gym.jit) and in pure Python, and whether
+    both paths give the same floats (300 steps); the path the single-env table ran under
+    (``SMC_GYM_JIT`` as set, default compiled) takes that table's figures."""
     from smc_gym import jit
 
     if not jit.available():
         return {}
-    old = os.environ.get(jit.ENV_VAR)
-    out = {}
-    try:
+    main_mode = "on" if jit.enabled() else "off"
+    by = {row["env"]: row for row in rows if "error" not in row}
+    keys = ("single", "single ratio", "single+baseline", "single+baseline ratio")
+    old, out = os.environ.get(jit.ENV_VAR), {}
+    try:  # envs read SMC_GYM_JIT when built, a baseline when it builds its law (first act): keep it set
         for env_id in env_ids:
-            out[env_id] = {}
+            out[env_id], prints = {}, {}
             for mode in ("on", "off"):
                 os.environ[jit.ENV_VAR] = mode
+                prints[mode] = trajectory_bytes(env_id, 300)
+                if mode == main_mode and env_id in by:
+                    out[env_id][mode] = {k: by[env_id][k] for k in keys}
+                    continue
                 a, ra = single_rate(env_id, None, seconds, repeats, peer)
                 b, rb = single_rate(env_id, BASELINE[env_id], seconds, repeats, peer)
-                out[env_id][mode] = {"single": a, "single ratio": ra, "single+baseline": b, "single+baseline ratio": rb,
-                                     "first step s": first_step_s(env_id, mode, repeats)}
-            with tempfile.TemporaryDirectory() as cold:
-                out[env_id]["on"]["first step s, cold cache"] = first_step_s(env_id, "on", 1, cold)
+                out[env_id][mode] = dict(zip(keys, (a, ra, b, rb)))
+            out[env_id]["same floats"] = prints["on"] == prints["off"]
     finally:
-        if old is None:
-            os.environ.pop(jit.ENV_VAR, None)
-        else:
-            os.environ[jit.ENV_VAR] = old
+        os.environ.pop(jit.ENV_VAR) if old is None else os.environ.__setitem__(jit.ENV_VAR, old)
     return out
+
+
+def _table(head: str, rows, left: str = "l") -> list:
+    """A markdown table: ``head`` its cells joined by ``|``; ``left``: "l" per left-aligned column (else right)."""
+    al = [" --- |" if c == "l" else " ---: |" for c in left.ljust(head.count("|") + 1, "r")]
+    return ["| " + head.replace("|", " | ") + " |", "|" + "".join(al), *("| " + " | ".join(r) + " |" for r in rows)]
+
+
+def _f(v, fmt: str = ",.0f") -> str:  # a rate as in every table
+    return format(v, fmt) if isinstance(v, float) else str(v)
+
+
+def targets22_lines(rows, jits: dict) -> list:
+    """Issue #22's targets next to this run's figures."""
+    by = {row["env"]: row for row in rows if "error" not in row}
+    body = []
+    for env_id, t in TARGETS_22.items():
+        j = jits.get(env_id)
+        if j is not None:
+            on, off = j["on"]["single+baseline ratio"], j["off"]["single+baseline ratio"]
+            body.append([f"{env_id} + {BASELINE[env_id]} >= {t}x", f"{on:.3f}", "yes" if on >= t else "no", f"{off:.3f}",
+                         "yes" if j["same floats"] else "NO"])
+        elif env_id in by:
+            body.append([f"{env_id} + {BASELINE[env_id]} >= {t}x", "numba not installed", "no",
+                         f"{by[env_id]['single+baseline ratio']:.3f}", "n/a"])
+    out = ["Issue #22 targets: single env + its baseline through gym.make, one env.step(policy.act(obs)) per",
+           "control step, ratio to CartPole-v1 (paired runs), compiled (SMC_GYM_JIT=on, the fast extra); the",
+           "pure-Python ratio beside it (no target); same floats: 300 steps of observations, rewards, flags and",
+           "every info array bitwise equal on both paths.", "",
+           *_table("target|compiled ratio|met|pure Python ratio|same floats", body, "lrlrl")]
+    return out
+
+
+def first_lines(firsts: dict, before: dict, modes, tree) -> list:
+    """The first-step table (s), and against ``before`` (another tree's): as fast, within 10% (noise), or not."""
+    body = []
+    for env_id, d in firsts.items():
+        for m in modes:
+            now = [d[m]["warm"], d[m]["cold"]]
+            row = [f"{env_id} + {BASELINE[env_id]}", "compiled" if m == "on" else "pure", *(f"{v:.2f}" for v in now)]
+            if before:
+                was = [before[env_id][m]["warm"], before[env_id][m]["cold"]]
+                row += [*(f"{v:.2f}" for v in was), ", ".join(
+                    "yes" if a <= b else ("within 10%" if a <= 1.1 * b else "no") for a, b in zip(now, was))]
+            body.append(row)
+    return ["First step of a fresh process (s; import + make + reset + baseline act + first step, median; warm: numba's",
+            "cache filled by an untimed run; cold: an empty NUMBA_CACHE_DIR" + (f"; before: {tree}" if before else "") + "):", "",
+            *_table("env + baseline|path|warm|cold" + ("|before, warm|before, cold|as fast (warm, cold)" if before else ""), body, "llrrrrl")]
 
 
 def main(argv=None) -> int:
@@ -309,16 +364,27 @@ def main(argv=None) -> int:
     ap.add_argument("--out", default="bench/results.md")
     ap.add_argument("--envs", nargs="*", default=None)
     ap.add_argument("--sizes", nargs="*", type=int, default=[1, 64, 1024])
+    ap.add_argument("--only", choices=("all", "single"), default="all",
+                    help="single: issue #22's single-env figures only (no vector or PettingZoo tables)")
+    ap.add_argument("--first-repeats", type=int, default=5, help="fresh processes per warm first-step figure (median)")
+    ap.add_argument("--cold-repeats", type=int, default=1, help="fresh processes per cold first-step figure (median)")
+    ap.add_argument("--before", default=None, help="a source tree (smc_gym/, agents/) whose first-step latency to report beside")
     args = ap.parse_args(argv)
+    if args.before and not (Path(args.before) / "smc_gym" / "__init__.py").exists():
+        ap.error(f"--before {args.before}: no smc_gym package there (make one: git archive HEAD smc_gym agents | tar -x -C DIR)")
+    if min(args.seconds, args.repeats, args.first_repeats, args.cold_repeats) <= 0:
+        ap.error("--seconds, --repeats, --first-repeats and --cold-repeats must be > 0")
     import torch
 
+    from smc_gym import jit
+
     torch.set_num_threads(1)
-    s, r = args.seconds, args.repeats
-    peer1 = peer_single(s, r)
-    peers_vec = {n: peer_vector(n, s, r) for n in PEER_SIZES}
-    peerN = peers_vec[1024]
+    s, r, single = args.seconds, args.repeats, args.only == "single"
+    peer1 = _rate(peer_single_run(), s, r)
+    peers_vec = {} if single else {n: _rate(peer_vector_run(n), s, r) for n in PEER_SIZES}
+    peerN = peers_vec.get(1024)
     # every figure below is paired with a peer run just before it (ratios robust to drift)
-    p1, pN = peer_single_run(), peer_vector_run(1024)
+    p1, pN = peer_single_run(), None if single else peer_vector_run(1024)
     rows = []
     envs = [e for e in (args.envs or smc_gym.ENVS) if e in smc_gym.ENVS]
     for env_id in envs:
@@ -331,17 +397,16 @@ def main(argv=None) -> int:
         row = {"env": env_id, "baseline": pol}
         row["single"], row["single ratio"] = single_rate(env_id, None, s, r, p1)
         row["single+baseline"], row["single+baseline ratio"] = single_rate(env_id, pol, s, r, p1)
-        has_vec = gym.spec(env_id).vector_entry_point is not None
-        for n in args.sizes:
-            if has_vec:
-                row[f"N={n}"], row[f"N={n} ratio"] = vector_rate(env_id, n, None, s, r, peer=pN)
-                row[f"N={n}+baseline"], row[f"N={n}+baseline ratio"] = vector_rate(env_id, n, pol, s, r, peer=pN)
+        has_vec = gym.spec(env_id).vector_entry_point is not None and not single
+        for n in args.sizes if has_vec else ():
+            row[f"N={n}"], row[f"N={n} ratio"] = vector_rate(env_id, n, None, s, r, peer=pN)
+            row[f"N={n}+baseline"], row[f"N={n}+baseline ratio"] = vector_rate(env_id, n, pol, s, r, peer=pN)
         if has_vec and 1024 in args.sizes:
             k = "N=1024+baseline, per-env time"
             row[k], row[k + " ratio"] = vector_rate(env_id, 1024, pol, s, r, share_time=False, peer=pN)
         rows.append(row)
     usv_rows = []
-    if args.envs is None or "usv_formation_v0" in (args.envs or []):
+    if not single and (args.envs is None or "usv_formation_v0" in (args.envs or [])):
         for n in (2, 10):
             try:
                 a, ra = usv_parallel_rate(n, False, s, r, p1)
@@ -349,78 +414,72 @@ def main(argv=None) -> int:
                 usv_rows.append({"followers": n, "env": a, "env ratio": ra, "env+baseline": b, "env+baseline ratio": rb})
             except Exception as exc:  # noqa: BLE001 - report and continue
                 usv_rows.append({"followers": n, "error": f"{type(exc).__name__}: {exc}"})
-    jits = jit_rows([e for e in JIT_ENVS if e in envs], s, r, p1)
-    from smc_gym import jit
+    ok = [row["env"] for row in rows if "error" not in row]
+    jits = jit_rows([e for e in JIT_ENVS if e in ok], s, r, p1, rows)
+    from bench.profile_breakdown import residual_rate  # (it imports this module)
 
-    meta = {
-        "date": time.strftime("%Y-%m-%d %H:%M:%S"),
-        "python": platform.python_version(),
-        "numpy": np.__version__,
-        "gymnasium": gym.__version__,
-        "smc_gym": smc_gym.__version__,
-        "machine": f"{platform.machine()}, {os.cpu_count()} cores",
-        "compiled kernels (smc_gym.jit)": (f"numba {__import__('numba').__version__}, SMC_GYM_JIT={jit.mode()}, "
-                                           f"used: {jit.enabled()}") if jit.available() else "numba not installed",
-        "peer CartPole-v1 (gym.make) steps/s": peer1,
-        **{f"peer CartPoleVectorEnv N={n} env-steps/s": v for n, v in peers_vec.items()},
-    }
+    res = [residual_rate(rid, s, r, p1) for rid, spec in smc_gym.RESIDUAL_ENVS.items() if spec[0] in ok]
+    modes = ("on", "off") if jit.available() else ("off",)
+    firsts = {e: first_steps(e, BASELINE[e], modes, args.first_repeats, args.cold_repeats) for e in ok}
+    before = {e: first_steps(e, BASELINE[e], modes, args.first_repeats, args.cold_repeats, args.before) for e in ok} if args.before else {}
+    meta = {"date": time.strftime("%Y-%m-%d %H:%M:%S"), "python": platform.python_version(), "numpy": np.__version__,
+            "gymnasium": gym.__version__, "torch": f"{torch.__version__}, {torch.get_num_threads()} thread",
+            "smc_gym": smc_gym.__version__, "machine": f"{platform.machine()}, {os.cpu_count()} cores",
+            "compiled kernels (smc_gym.jit)": (f"numba {__import__('numba').__version__}, SMC_GYM_JIT={jit.mode()}, used: "
+                                               f"{jit.enabled()}") if jit.available() else "numba not installed",
+            "peer CartPole-v1 (gym.make) steps/s": peer1,
+            **{f"peer CartPoleVectorEnv N={n} env-steps/s": v for n, v in peers_vec.items()}}
     factors = machine_factors(peer1, peers_vec)
     meta["machine factor (ANCHORS figure / this run's peer)"] = ", ".join(f"{k} {v:.2f}" for k, v in factors.items())
-    lines = ["# smc-gym benchmark", "", f"Command: `python -m bench.bench_envs --seconds {s} --repeats {r}`", ""]
+    cmd = " ".join(["python -m bench.bench_envs", f"--seconds {s} --repeats {r}", *(["--only single"] if single else []),
+                    f"--first-repeats {args.first_repeats}", *([f"--before {args.before}"] if args.before else [])])
+    lines = ["# smc-gym benchmark", "", f"Command: `{cmd}`", ""]
     lines += [f"- {k}: {v:,.0f}" if isinstance(v, float) else f"- {k}: {v}" for k, v in meta.items()]
     lines += ["", "Single env through gym.make (steps/s; ratio to CartPole-v1 run just before each measurement):", "",
-              "| env | fixed action | ratio | with baseline | ratio |", "| --- | ---: | ---: | ---: | ---: |"]
-    for row in rows:
-        if "error" in row:
-            lines.append(f"| {row['env']} | error: {row['error']} | | | |")
-            continue
-        lines.append(
-            f"| {row['env']} | {row['single']:,.0f} | {row['single ratio']:.3f} | "
-            f"{row['single+baseline']:,.0f} | {row['single+baseline ratio']:.3f} |"
-        )
-    lines += ["", "Native vector env (env-steps/s; ratio to CartPoleVectorEnv N=1024 run just before each measurement):", "",
-              "| env | " + " | ".join(f"N={n} | N={n} + baseline" for n in args.sizes) + " |",
-              "| --- |" + " ---: |" * (2 * len(args.sizes))]
-    for row in rows:
-        if "error" in row or f"N={args.sizes[0]}" not in row:
-            continue
-        cells = []
-        for n in args.sizes:
-            a, b = row[f"N={n}"], row[f"N={n}+baseline"]
-            cells += [f"{a:,.0f} ({row[f'N={n} ratio']:.3f})", f"{b:,.0f} ({row[f'N={n}+baseline ratio']:.3f})"]
-        lines.append(f"| {row['env']} | " + " | ".join(cells) + " |")
+              *_table("env|fixed action|ratio|with baseline|ratio", (
+                  [row["env"], f"error: {row['error']}", "", "", ""] if "error" in row else
+                  [row["env"], _f(row["single"]), f"{row['single ratio']:.3f}", _f(row["single+baseline"]),
+                   f"{row['single+baseline ratio']:.3f}"] for row in rows))]
+    vec = [row for row in rows if "error" not in row and f"N={args.sizes[0]}" in row]
+    if vec:
+        lines += ["", "Native vector env (env-steps/s; ratio to CartPoleVectorEnv N=1024 run just before each measurement):", "",
+                  *_table("env|" + "|".join(f"N={n}|N={n} + baseline" for n in args.sizes), (
+                      [row["env"], *(f"{row[k]:,.0f} ({row[k + ' ratio']:.3f})" for n in args.sizes
+                                     for k in (f"N={n}", f"N={n}+baseline"))] for row in vec))]
     if usv_rows:
         lines += ["", "PettingZoo USV parallel env (steps/s, one step = every follower; ratio to CartPole-v1):", "",
-                  "| followers | env | ratio | env + ASOFNTSMC per follower | ratio |", "| ---: | ---: | ---: | ---: | ---: |"]
-        for u in usv_rows:
-            if "error" in u:
-                lines.append(f"| {u['followers']} | error: {u['error']} | | | |")
-            else:
-                lines.append(f"| {u['followers']} | {u['env']:,.0f} | {u['env ratio']:.3f} | "
-                             f"{u['env+baseline']:,.0f} | {u['env+baseline ratio']:.3f} |")
+                  *_table("followers|env|ratio|env + ASOFNTSMC per follower|ratio", (
+                      [str(u["followers"]), f"error: {u['error']}", "", "", ""] if "error" in u else
+                      [str(u["followers"]), _f(u["env"]), f"{u['env ratio']:.3f}", _f(u["env+baseline"]),
+                       f"{u['env+baseline ratio']:.3f}"] for u in usv_rows))]
     stag = [row for row in rows if "N=1024+baseline, per-env time" in row]
     if stag:
         lines += ["", "N = 1024 + baseline when the envs' clocks differ (after unequal episode ends the hooks get",
                   "per-env time arrays instead of one shared float time; same values):", "",
-                  "| env | shared time | per-env time |", "| --- | ---: | ---: |"]
-        for row in stag:
-            a, b = row["N=1024+baseline"], row["N=1024+baseline, per-env time"]
-            ra, rb = row["N=1024+baseline ratio"], row["N=1024+baseline, per-env time ratio"]
-            lines.append(f"| {row['env']} | {a:,.0f} ({ra:.3f}) | {b:,.0f} ({rb:.3f}) |")
+                  *_table("env|shared time|per-env time", (
+                      [row["env"], *(f"{row[k]:,.0f} ({row[k + ' ratio']:.3f})" for k in
+                                     ("N=1024+baseline", "N=1024+baseline, per-env time"))] for row in stag))]
     if jits:
         lines += ["", "Compiled kernels (SMC_GYM_JIT=on) vs pure Python (off), single env, same floats; first step = a",
                   "fresh process's import + make + reset + baseline act + first step, with numba's cache warm, and",
                   "cold (an empty cache: the first run on a machine compiles):", "",
-                  "| env | path | fixed action | ratio | with baseline | ratio | first step (s) |",
-                  "| --- | --- | ---: | ---: | ---: | ---: | ---: |"]
-        for env_id, j in jits.items():
-            for mode, name in (("on", "compiled (numba)"), ("off", "pure Python")):
-                m = j[mode]
-                first = f"{m['first step s']:.2f}"
-                if "first step s, cold cache" in m:
-                    first += f" (cold {m['first step s, cold cache']:.1f})"
-                lines.append(f"| {env_id} | {name} | {m['single']:,.0f} | {m['single ratio']:.3f} | "
-                             f"{m['single+baseline']:,.0f} | {m['single+baseline ratio']:.3f} | {first} |")
+                  *_table("env|path|fixed action|ratio|with baseline|ratio|first step (s)", (
+                      [env_id, name, _f(m["single"]), f"{m['single ratio']:.3f}", _f(m["single+baseline"]),
+                       f"{m['single+baseline ratio']:.3f}", f"{firsts[env_id][mode]['warm']:.2f}"
+                       + (f" (cold {firsts[env_id][mode]['cold']:.1f})" if mode == "on" else "")]
+                      for env_id, j in jits.items() for mode, name in (("on", "compiled (numba)"), ("off", "pure Python"))
+                      for m in (j[mode],)), "ll")]
+    lines += ["", *targets22_lines(rows, jits), "", *first_lines(firsts, before, modes, args.before)]
+    if res:
+        lines += ["", "Residual ids with their shipped residual policy (agents/trained/<plant>_residual, its trained",
+                  "base, scale, period), one env.step(actor(obs)) per agent step; ratios to CartPole-v1 steps/s; the",
+                  "forward alone = the actor (observation normalisation + float64 torch MLP) per agent step:", "",
+                  *_table("residual id|policy|agent period|forwards per agent step|agent steps/s|ratio|control steps/s|"
+                          "ratio|forward (us per agent step)|forward share", (
+                              [x["id"], x["policy"], str(x["agent period"]), str(x["forwards"]),
+                               _f(x["agent steps/s"]), f"{x['agent ratio']:.3f}", _f(x["control steps/s"]),
+                               f"{x['control ratio']:.3f}", f"{x['forward us']:.1f}", f"{x['forward share']:.0%}"]
+                              for x in res), "ll")]
     lines += ["", *target_lines(rows, peer1, peerN, factors)]
     training = Path(__file__).with_name("results_training.md")  # python -m bench.bench_training's last run
     if training.exists():
@@ -430,7 +489,8 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.parent.mkdir(parents=True, exist_ok=True)
     out.write_text(text)
-    out.with_suffix(".json").write_text(json.dumps({"meta": meta, "rows": rows, "usv_parallel": usv_rows, "jit": jits}, indent=2) + "\n")
+    out.with_suffix(".json").write_text(json.dumps({"meta": meta, "rows": rows, "usv_parallel": usv_rows, "jit": jits, "residual": res,
+                                                    "first_step": firsts, "first_step_before": before}, indent=2) + "\n")
     print(text)
     return 0
 
