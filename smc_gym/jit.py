@@ -11,7 +11,9 @@ path takes their place when numba is installed (``pip install "smc-gym[fast]"``)
   :func:`smc_gym.dynamics.hover.plant_deriv` the same way;
 * the native vector envs' integration of the QTR and cart-pole plants (one compiled loop over
   the batch instead of ~30 numpy calls per RK4 stage): :mod:`smc_gym.dynamics.qtr_kernel`,
-  :mod:`smc_gym.dynamics.cartpole_kernel`, and the hover one's in ``hover_kernel``;
+  :mod:`smc_gym.dynamics.cartpole_kernel`, and the hover one's in ``hover_kernel``; the single
+  QTR env runs the same batch kernel on one row, fused with its info's composite disturbance
+  (``qtr_kernel.Stepper``);
 * the scripted laws that declare a ``kernel_law`` (ASOFNTSMC/ASONTSMC, MSTW/STW, the QTR
   LFNTSM/FNTSM schemes), on one env and on a batch: :mod:`agents.compiled`.
 

@@ -121,6 +121,7 @@ def test_delta_m_at_rk4_stage_times():
     env = make(**kw)
     env.reset(seed=0)
     e = env.unwrapped
+    e._stepper = None  # spy on the pure-Python RK4 (the compiled one: tests/test_qtr_single_kernel.py)
     seen, f = [], e._f
     e._f = lambda t, x, u: (seen.append(t), f(t, x, u))[1]
     for _ in range(3):

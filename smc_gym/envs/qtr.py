@@ -171,7 +171,9 @@ class QTRAttitudeEnv(SMCEnv):
         self._sd = c["noise_std_deg"] * DEG
         self._torque_entry = c["disturbance_entry"] == "torque"
         self._dist_cache: tuple = (None, None)
-        self.jit = jit.enabled()  # compiled RK4 of the native vector env's plant (same floats), see smc_gym.jit
+        self._kernel = None  # smc_gym.dynamics.qtr_kernel.Stepper of the episode (compiled path only)
+        self._dist_at: tuple | None = None  # (t, x, u, ep, value): info's disturbance the compiled step computed
+        self.jit = jit.enabled()  # compiled RK4 of the plant, one env or a batch (same floats), see smc_gym.jit
 
     def action_high(self):
         lim = NO_CLIP_BOUND if self.torque_limit is None else self.torque_limit
@@ -197,6 +199,29 @@ class QTRAttitudeEnv(SMCEnv):
     def _deriv_fn(self, ep, xp):
         ds, da = self._scales(ep)
         return qd.QTRRHS(self._true_model(ep), ds, da, xp).f
+
+    def _make_stepper(self, ep):
+        self._dist_at = None
+        if not self.jit:
+            return None
+        from smc_gym.dynamics import qtr_kernel  # imports numba: only when enabled
+
+        ds, da = self._scales(ep)
+        self._kernel = qtr_kernel.Stepper(self._true_model(ep), self._nom_model, ds, da, self.dt, self.substeps)
+        return self._compiled_step
+
+    def _compiled_step(self, t0, x, u) -> list:
+        """The compiled RK4 (the same floats as ``rk4(self._f, ...)``), which also evaluates
+        info's disturbance at the new state x(t_(k+1)) under u_k, at the time the step protocol
+        will give it (t_(k+1) = (k + 1) dt, :mod:`smc_gym.envs.step`): one compiled call
+        instead of ~4 us of Python per step. :meth:`_disturbance` uses it only when asked for
+        exactly that (t, x, u) of this episode (a guess that misses costs nothing but the
+        Python evaluation), so info's values never depend on the path."""
+        t1 = (self._k + 1) * self.dt
+        out = self._kernel.step(t0, x, u, t1)
+        x1 = list(out[:6])
+        self._dist_at = (t1, x1, u, self._ep, out[6:])
+        return x1
 
     def _make_batch_stepper(self, ep_b, n: int):
         if not self.jit:
@@ -236,6 +261,9 @@ class QTRAttitudeEnv(SMCEnv):
 
     def _disturbance(self, t, x, u, ep, xp):
         """[sigma_true (3, rad/s^2), tau_d (3)] at (t, x, u); see the env card."""
+        c = self._dist_at
+        if c is not None and c[1] is x and c[2] is u and c[3] is ep and c[0] == t:
+            return c[4]  # computed by the compiled step (the same floats)
         return self.composite_disturbance(t, x, u, ep, xp)
 
     def composite_disturbance(self, t, x, u, ep=None, xp=None) -> tuple:

@@ -137,7 +137,8 @@ class ConstantReference(Reference):
 
     def __call__(self, t, xp=SCALAR):
         z = t * 0.0
-        return [v + z for v in self.values], [z] * self.n, [z] * self.n
+        n = len(self.values)  # len, not the property n: this runs at every step of a single env
+        return [v + z for v in self.values], [z] * n, [z] * n
 
 
 @dataclass(frozen=True)
@@ -207,7 +208,7 @@ class StepSequence(Reference):
         for j in range(1, len(self.times)):
             on = (t >= self.times[j]) * 1.0
             r = [rc + on * (vj - vp) for rc, vj, vp in zip(r, self.values[j], self.values[j - 1])]
-        return r, [z] * self.n, [z] * self.n
+        return r, [z] * len(r), [z] * len(r)
 
 
 @dataclass(frozen=True)
