@@ -12,8 +12,8 @@ of pure hooks written over state components with a backend ``xp`` (see
 * ``step``: action validation (shape, numeric, finite -> else ``InvalidActionError``, a
   ``ValueError``), clipping to the action Box, RK4 with ``substeps`` sub-steps and the
   control held, sensors, reward, divergence check, truncation at the scenario's duration
-  (the protocol is :class:`smc_gym.envs.step.EpisodeStep`, shared with the USV env; this
-  class supplies its plant parts ``_integrate``, ``_commit``, ...);
+  (the protocol is :func:`smc_gym.envs.step.protocol_step`, shared by every env; this
+  class supplies its hooks ``_check``, ``_integrate``, ``_commit``, ... on ``SCALAR``);
 * time settings (:mod:`smc_gym.config`): ``dt`` in (0, 1] s, ``duration`` in (0, 1e6] s with
   dt <= duration and at most 1e9 steps, ``substeps`` an integer in [1, 10 000] (Python or
   numpy integers; a non-integral float is refused), else ``ConfigError`` at construction;
@@ -45,12 +45,13 @@ from smc_gym.config import (
     time_settings,
 )
 from smc_gym.dynamics.integrators import rk4
-from smc_gym.envs.step import EpisodeStep, divergence
+from smc_gym.envs.step import EpisodeStep, protocol_step, reason
 from smc_gym.errors import ConfigError, InvalidActionError
 from smc_gym.render import RealTimeMetadata, RenderedEnv
 from smc_gym.scenarios import Scenario, resolve_scenario
 
 NOISE_BLOCK = 1024  # steps of measurement noise drawn at once (same stream as per-step draws)
+F64 = np.dtype(np.float64)  # the descriptor itself: np.array(..., dtype=F64) skips a type lookup
 
 
 def validate_action(action: Any, low: np.ndarray, high: np.ndarray, env_id: str) -> np.ndarray:
@@ -80,7 +81,7 @@ def action_list(action: Any, low: np.ndarray, high: np.ndarray, lo_list: list, h
     """:func:`validate_action` as a list of floats, with a fast path for the common case (a
     float64 array of the right shape): one ``tolist``, a finiteness pass and a clip in Python
     (same floats as the numpy clip; ``lo_list``/``hi_list`` are ``low``/``high`` as lists)."""
-    if type(action) is np.ndarray and action.dtype == np.float64 and action.shape == low.shape:
+    if type(action) is np.ndarray and (action.dtype is F64 or action.dtype == F64) and action.shape == low.shape:
         u = action.tolist()
         if not all(map(math.isfinite, u)):
             raise InvalidActionError(f"{env_id}: action must be finite, got {u}")
@@ -152,6 +153,7 @@ class SMCEnv(RenderedEnv, EpisodeStep, gym.Env):
         # |x_i| above this ends the episode as diverged (1e300 where no bound is documented)
         self._bound_list = tuple(self.state_bounds) if self.state_bounds else (1e300,) * len(self.state_names)
         self._m = high.shape[0]
+        self._actuates = type(self)._actuate is not SMCEnv._actuate  # else the clipped action is the control
         self._over: bool | None = None  # None: never reset; True: the episode has ended
         self._k = 0
         self._t = 0.0
@@ -257,42 +259,62 @@ class SMCEnv(RenderedEnv, EpisodeStep, gym.Env):
             self._history = [(0.0, list(self._x), [r for r in self._ref[0]], list(self._u))]
         return obs, self._info()
 
-    def step(self, action):
-        if self._over is not False:
-            raise gym.error.ResetNeeded(self._reset_needed())
-        u = action_list(action, self._act_low, self._act_high, self._lo_list, self._hi_list, self.env_id)
-        t0 = self._t
-        u, aux = self._actuate(u, t0, self._aux, self._ep, SCALAR)
-        return self._protocol_step(u, t0, aux)  # smc_gym.envs.step.EpisodeStep
+    #: ``step(action)``: the one step protocol itself (smc_gym.envs.step), on this class's hooks
+    step = protocol_step
 
     # ------------------------------------------------------- the step protocol's plant parts
-    def _integrate(self, t0, u, aux):
+    def _check(self, action) -> list:
+        if self._over is not False:
+            raise gym.error.ResetNeeded(self._reset_needed())
+        return action_list(action, self._act_low, self._act_high, self._lo_list, self._hi_list, self.env_id)
+
+    def _integrate(self, u, resetting):
+        t0 = self._t
+        aux = self._aux
+        if self._actuates:
+            u, aux = self._actuate(u, t0, aux, self._ep, SCALAR)
         if self._stepper is None:
             x_new = rk4(self._f, t0, self._x, u, self.dt, self.substeps)
         else:  # compiled, same floats (smc_gym.jit)
             x_new = self._stepper(t0, self._x, u)
-        return x_new, divergence(x_new, self._bound_list), aux
+        return x_new, (u, aux)
 
-    def _diverged_info(self, u, t1) -> dict:
-        return self._info(control=u, t=t1)
-
-    def _commit(self, x_new, u, t1, aux):
+    def _commit(self, live, bad, x_new, extra):
+        self._k += 1
+        if bad:  # the state and clock stay the last finite ones
+            return None, 0.0, False, False
+        u, aux = extra
         u_prev = self._u
         self._x = x_new
-        self._t = t1
+        self._t = t1 = self._k * self.dt
         self._u = u
-        self._aux = self._update_aux(aux, x_new, u, self._ep, self._noise(), SCALAR)
+        ep = self._ep
+        self._aux = aux = self._update_aux(aux, x_new, u, ep, self._noise() if self.noise_dim else None, SCALAR)
         self._ref = ref = self._ref_obj(t1, SCALAR)
         # the outputs at t1
-        ep = self._ep
-        comps = self._observe(t1, x_new, self._aux, u, ref, ep, SCALAR)
+        comps = self._observe(t1, x_new, aux, u, ref, ep, SCALAR)
         reward = float(self._reward(t1, x_new, u, u_prev, ref, ep, SCALAR))
         terminated = self._termination(x_new, ref, SCALAR)
-        if not (all(map(math.isfinite, comps)) and math.isfinite(reward)):
-            return None
-        obs = np.array(comps, dtype=np.float64)
-        self._last_obs = obs
-        return obs, reward, terminated
+        # a finite sum has finite terms (inf/NaN propagate); an overflowing one is checked term by term
+        if not math.isfinite(sum(comps, reward)) and not (all(map(math.isfinite, comps)) and math.isfinite(reward)):
+            return None, 0.0, False, True
+        self._last_obs = obs = np.array(comps, dtype=F64)
+        return obs, reward, terminated, False
+
+    def _step_infos(self, live, diverged, beyond, terminated, truncated, extra) -> dict:
+        if terminated or truncated:
+            self._end_episode()
+        if diverged:  # the last finite state, the control applied over the step, t_(k+1)
+            info = self._info(control=extra[0], t=self._k * self.dt)
+            info["diverged"] = True
+            info["termination"] = reason(beyond)
+            return info
+        info = self._info()
+        if terminated:
+            info["termination"] = "task"
+        if self._history is not None:
+            self._record()
+        return info
 
     def _end_episode(self) -> None:
         self._over = True
@@ -332,14 +354,14 @@ class SMCEnv(RenderedEnv, EpisodeStep, gym.Env):
 
     def _make_obs(self) -> np.ndarray:
         comps = self._observe(self._t, self._x, self._aux, self._u, self._ref, self._ep, SCALAR)
-        return np.array(comps, dtype=np.float64)
+        return np.array(comps, dtype=F64)
 
     def _info(self, control=None, t=None) -> dict:
         u = self._u if control is None else control
         x, r = self._x, self._ref[0]
         d = self._disturbance(self._t, x, u, self._ep, SCALAR)
         # one float64 buffer, handed out as views (one array call instead of one per array)
-        flat = np.array([*x, *r, *u, *d, *self._info_values()], dtype=np.float64)
+        flat = np.array([*x, *r, *u, *d, *self._info_values()], dtype=F64)
         i, j, k = len(x), len(x) + len(r), len(x) + len(r) + len(u)
         m = k + len(d)
         info = {

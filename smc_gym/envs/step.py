@@ -2,25 +2,30 @@
 
 One control step is, for every env (single plant env :class:`~smc_gym.envs.base.SMCEnv`,
 its native vector env :class:`~smc_gym.envs.vector.SMCVectorEnv`, the USV parallel env, its
-single-agent view and its vector env)::
+single-agent view and its vector env), the one function :func:`protocol_step`::
 
-    clip the action -> integrate (RK4, sub-steps, ZOH) -> divergence check -> commit
-    -> sensors / reference / observation / reward -> task termination -> truncation -> info
+    check (validate, clip) -> integrate (actuate, RK4 with sub-steps, ZOH) -> divergence
+    (+ the env's extra checks) -> commit (sensors, reference, observation, reward, task
+    termination) -> outcome (termination, truncation) -> infos
 
-The rules of that protocol live here, once, evaluated with a backend ``xp``
-(:mod:`smc_gym.backend`): ``SCALAR`` for one env (Python floats and bools, no numpy call on
-the hot path), ``ARRAY`` for a batch (``(N,)`` masks; envs that ended or reset this step are
-masked out):
+evaluated with a backend ``xp`` (:mod:`smc_gym.backend`): ``SCALAR`` for one env (Python
+floats and bools, no numpy call on the hot path), ``ARRAY`` for a batch (``(N,)`` masks over
+the envs; envs that ended or reset this step are masked out). The env supplies the plant
+and task parts as one set of hooks (:class:`EpisodeStep` lists them), which a single env
+implements on bools and a vector env on masks. Its rules:
 
-* :func:`divergence`: a non-finite state or one beyond the state bounds ends the episode
-  (``terminated``, ``info["diverged"]``, ``info["termination"]`` the reason);
+* :func:`divergence` / :func:`state_check`: a non-finite state or one beyond the state
+  bounds ends the episode (``terminated``, ``info["diverged"]``, ``info["termination"]``
+  the reason);
 * :func:`episode_end`: task termination, then truncation at ``max_steps`` (never both);
-* :func:`batch_outcome`: what a batch hands out (last finite observation and reward 0 for
-  diverged envs, Gymnasium's ``NEXT_STEP`` autoreset: a resetting env is neither terminated
-  nor truncated);
-* :class:`EpisodeStep`: the protocol's control flow for one env, shared by ``SMCEnv`` and the
-  USV parallel env (its single-agent view calls the parallel env's ``_step``);
-* :class:`BatchStep`: the same for a batch, shared by ``SMCVectorEnv`` and the USV vector env.
+* :func:`outcome`: what a step hands out (the last finite observation and reward 0 where
+  the step diverged; in a batch, Gymnasium's ``NEXT_STEP`` autoreset: a resetting env is
+  neither terminated nor truncated).
+
+What wraps around the flow is the env's own: a single env refuses a step after its episode
+ended (``ResetNeeded``); :class:`BatchStep` (the vector envs) decides which envs are live,
+resetting or frozen before the flow (Gymnasium's three autoreset modes) and resets the
+ended envs after it in ``SAME_STEP``.
 """
 
 from __future__ import annotations
@@ -63,6 +68,25 @@ def divergence(x, bounds, xp=SCALAR):
     return non_finite, (np.abs(x) > bounds).any(axis=axes)
 
 
+def state_check(x, bounds, xp=SCALAR):
+    """:func:`divergence` as the protocol's ``(bad, beyond)``: ``bad`` the state diverged,
+    ``beyond`` it is finite but beyond the bounds (the reason, see :func:`reason`).
+    ``SCALAR``: bools; ``ARRAY``: (N,) masks."""
+    if xp.scalar:
+        return CHECK[divergence(x, bounds)]
+    non_finite, beyond = divergence(x, bounds, ARRAY)
+    return non_finite | beyond, beyond
+
+
+#: :func:`divergence`'s SCALAR answer as :func:`state_check`'s ``(bad, beyond)``
+CHECK = {None: (False, False), BEYOND_BOUNDS: (True, True), NON_FINITE: (True, False)}
+
+
+def reason(beyond: bool) -> str:
+    """``info["termination"]`` of a diverged step: beyond the state bounds, else non-finite."""
+    return BEYOND_BOUNDS if beyond else NON_FINITE
+
+
 def episode_end(ok, task_done, k, max_steps: int, xp=SCALAR):
     """``(terminated, truncated)`` after a step: the task's termination where the step is
     ``ok`` (finite, within bounds), divergence (terminated) where it is not; truncation at
@@ -74,78 +98,75 @@ def episode_end(ok, task_done, k, max_steps: int, xp=SCALAR):
     return terminated, ok & ~terminated & (k >= max_steps)
 
 
-def batch_outcome(live, bad, obs, last_obs, reward, task_done, k, max_steps: int):
-    """What a batch hands out after a step (``ARRAY``: masks over the envs).
+def outcome(live, bad, obs, last_obs, reward, task_done, k, max_steps: int, xp=ARRAY, zero=0.0):
+    """What a step hands out: ``(obs, reward, terminated, truncated, diverged)``.
 
-    ``live``: the envs that stepped (not autoresetting this call); ``bad``: those whose step
-    diverged (state or outputs non-finite / beyond bounds). Diverged envs return their last
-    finite observation, reward 0 and ``terminated``; resetting envs their first observation,
-    reward 0, neither terminated nor truncated (Gymnasium's ``NEXT_STEP`` autoreset).
-    Returns ``(obs, reward, terminated, truncated, diverged)``.
+    ``live``: the step ran (a batch: the envs not autoresetting at this call; one env:
+    True); ``bad``: it diverged (state or outputs non-finite / beyond bounds). A diverged
+    step returns the last finite observation (a copy), reward ``zero`` and ``terminated``;
+    in a batch, resetting envs return their first observation, reward 0, neither terminated
+    nor truncated (Gymnasium's ``NEXT_STEP`` autoreset). ``SCALAR``: bools, ``obs`` a fresh
+    array (None when ``bad``); ``ARRAY``: (N,) masks, (N, n_obs) observations.
     """
+    if xp.scalar:
+        if bad:
+            return last_obs.copy(), zero, True, False, True
+        terminated = bool(task_done)
+        return obs, reward, terminated, (not terminated) and k >= max_steps, False
     diverged = bad & live
     ok = live & ~bad
     obs_out = np.where((ok | ~live)[:, None], obs, last_obs)
     terminated, truncated = episode_end(ok, task_done, k, max_steps, ARRAY)
-    return obs_out, np.where(ok, reward, 0.0), terminated & live, truncated, diverged
+    return obs_out, np.where(ok, reward, zero), terminated & live, truncated, diverged
+
+
+def protocol_step(env, actions, xp=SCALAR, live=True, resetting=False, check=None):
+    """One control step of ``env`` under ``actions``, the protocol's only control flow.
+
+    ``xp``: ``SCALAR`` (one env; ``live`` True, ``resetting`` False) or ``ARRAY`` (a batch;
+    ``live`` the (N,) mask of envs that step, ``resetting`` those reset inside
+    ``_integrate``). ``check`` replaces ``env._check`` (a view that validates its own action
+    layout). The hooks are :class:`EpisodeStep`'s. Returns
+    ``(obs, reward, terminated, truncated, infos)``."""
+    a = env._check(actions) if check is None else check(actions)
+    x_new, extra = env._integrate(a, resetting)
+    bad, beyond = env._diverges(x_new, extra)
+    obs, reward, task_done, bad_outputs = env._commit(live, bad, x_new, extra)
+    obs, reward, terminated, truncated, diverged = outcome(
+        live, bad | bad_outputs, obs, env._last_obs, reward, task_done, env._k, env.max_steps, xp,
+        env._diverged_reward)
+    infos = env._step_infos(live, diverged, beyond, terminated, truncated, extra)
+    return obs, reward, terminated, truncated, infos
 
 
 class EpisodeStep:
-    """The protocol's control flow for one env (``SCALAR``), written once.
+    """The hooks of :func:`protocol_step`, one set for single envs (``SCALAR``: bools,
+    floats) and vector envs (``ARRAY``: (N,) masks):
 
-    Used by :class:`~smc_gym.envs.base.SMCEnv` and
-    :class:`~smc_gym.envs.usv_formation.USVFormationParallelEnv`. The env provides the
-    plant/task parts as hooks:
+    * ``_check(actions) -> a``: validated, clipped actions (``InvalidActionError``);
+    * ``_integrate(a, resetting) -> (x_new, extra)``: actuate and integrate from the
+      current state (a batch first resets the ``resetting`` envs; the random draws are per
+      env, so the order of resets and integration changes no number); ``extra``: what the
+      later hooks need (the applied control, sensor/actuator states, measurements);
+    * ``_diverges(x_new, extra) -> (bad, beyond)``: :func:`state_check` plus the env's own
+      checks (e.g. a measured acceleration); ``beyond``: the reason is the state bounds;
+    * ``_commit(live, bad, x_new, extra) -> (obs, reward, task_done, bad_outputs)``: take
+      the new state where the step did not diverge (advance the step counter ``_k``) and
+      return the outputs at t_(k+1); ``bad_outputs``: they are non-finite (the hook keeps
+      ``_last_obs``, the last finite observation, for :func:`outcome`). One env returns
+      ``(None, 0.0, False, False)`` when ``bad``, without computing outputs;
+    * ``_step_infos(live, diverged, beyond, terminated, truncated, extra) -> infos``: the
+      step's info (a single env also ends its episode here and records its history);
 
-    * ``_integrate(t0, u, extra) -> (x_new, reason, extra)``: the new state, the
-      :func:`divergence` reason (or None; a compiled stepper checks the same), and what
-      :meth:`_commit` needs besides (sensor/actuator states, measurements);
-    * ``_diverged_info(u, t1)``: ``info`` of a step whose state diverged (the last finite
-      state, the applied control, t1);
-    * ``_commit(x_new, u, t1, extra) -> (obs, reward, task_done)``: take the new state and
-      return the outputs at t1, or None when they are non-finite (the hook keeps
-      ``_last_obs``, the last finite observation);
-    * ``_info()``, ``_mark_diverged(info, reason)``, ``_end_episode()``, ``_record()`` (only
-      with a ``_history``);
-
-    and the state ``_k``, ``dt``, ``max_steps``, ``_last_obs``, ``_history``,
-    ``_diverged_reward``.
+    and the state ``_k``, ``max_steps``, ``_last_obs``, ``_diverged_reward`` (the reward of
+    a diverged step). This class gives the defaults of a single env.
     """
 
     _diverged_reward = 0.0
+    _bound_list: tuple = ()
 
-    @staticmethod
-    def _mark_diverged(info: dict, reason: str) -> None:
-        info["diverged"] = True
-        info["termination"] = reason
-
-    def _protocol_step(self, u, t0, extra=None):
-        """One step under the validated, clipped (and actuated) control ``u`` from t0;
-        returns ``(obs, reward, terminated, truncated, info)``."""
-        x_new, reason, extra = self._integrate(t0, u, extra)
-        self._k += 1
-        t1 = self._k * self.dt
-        if reason is None:
-            out = self._commit(x_new, u, t1, extra)
-            if out is not None:
-                obs, reward, task_done = out
-                terminated, truncated = episode_end(True, task_done, self._k, self.max_steps)
-                if terminated or truncated:
-                    self._end_episode()
-                info = self._info()
-                if terminated:
-                    info["termination"] = "task"
-                if self._history is not None:
-                    self._record()
-                return obs, reward, terminated, truncated, info
-            info = self._info()
-            reason = NON_FINITE
-        else:
-            info = self._diverged_info(u, t1)
-        # the episode ends here, with the last finite state and observation
-        self._end_episode()
-        self._mark_diverged(info, reason)
-        return self._last_obs.copy(), self._diverged_reward, True, False, info
+    def _diverges(self, x_new, extra):
+        return CHECK[divergence(x_new, self._bound_list)]  # state_check on SCALAR, one call less
 
 
 def set_autoreset_mode(env, mode) -> None:
@@ -166,14 +187,18 @@ def set_autoreset_mode(env, mode) -> None:
     env.metadata = {**type(env).metadata, "autoreset_mode": mode}
 
 
-class BatchStep:
-    """The protocol's control flow for a batch of N envs (``ARRAY``), written once, with
-    Gymnasium 1.x's three autoreset modes (``self.autoreset_mode``, an
-    :class:`gymnasium.vector.AutoresetMode`, also ``self.metadata["autoreset_mode"]``).
+class BatchStep(EpisodeStep):
+    """A batch of N envs (``ARRAY``): Gymnasium 1.x's three autoreset modes around
+    :func:`protocol_step` (``self.autoreset_mode``, an :class:`gymnasium.vector.AutoresetMode`,
+    also ``self.metadata["autoreset_mode"]``), masked resets and Gymnasium's vector infos.
 
     Used by :class:`~smc_gym.envs.vector.SMCVectorEnv` and
-    :class:`~smc_gym.envs.usv_vector.USVFormationVectorEnv`; ``_done`` (N,) marks the envs
-    whose episode ended at the previous call.
+    :class:`~smc_gym.envs.usv_vector.USVFormationVectorEnv`, which implement the protocol's
+    hooks (:class:`EpisodeStep`) on (N,) masks; ``_done`` (N,) marks the envs whose episode
+    ended at the previous call. Before the flow, the mode decides which envs are live
+    (``live``), reset inside ``_integrate`` (``resetting``) or frozen (``self._frozen``, which
+    ``_commit`` leaves untouched); after it, the frozen envs' outcome is restored and
+    ``SAME_STEP`` resets the envs that ended.
 
     * ``NEXT_STEP`` (the default): the envs that ended at the previous call are reset by this
       one; their action is ignored and they return their first observation, reward 0,
@@ -206,24 +231,10 @@ class BatchStep:
     returned) and the reset infos (values for the masked rows, Gymnasium's masks where the
     env's infos use masks).
 
-    Hooks:
-
-    * ``_check(actions) -> a``: validated, clipped (N, m) actions;
-    * ``_advance(a, resetting) -> (x_new, extra)``: reset the ``resetting`` envs and
-      integrate (in the view's order; the random draws are per env, so the order of
-      resets and integration does not change any number);
-    * ``_more_checks(x_new, extra, non_finite, beyond) -> (non_finite, beyond)``: checks
-      beyond :func:`divergence` of the state (e.g. a measured acceleration);
-    * ``_commit(live, bad, x_new, extra)``: take the new state of the envs that did not
-      diverge; the envs in ``self._frozen`` (DISABLED, or None) keep everything;
-    * ``_outputs() -> (obs, reward, task_done, bad_outputs or None)``;
-    * ``_step_infos(idle, diverged, beyond, extra)``: ``idle`` the envs that did not step
-      (resetting or frozen);
-    * ``_reset_masked(mask) -> (obs, infos)``: new episodes for the masked envs from their
-      generators ``_rngs[i]`` as they are, the others untouched; clears ``_done[mask]`` and
-      sets ``_last_obs``;
-
-    and the state ``_rngs``, ``_done``, ``_k``, ``_bounds``, ``max_steps``, ``_last_obs``.
+    Besides the protocol's hooks: ``_reset_masked(mask) -> (obs, infos)``: new episodes for
+    the masked envs from their generators ``_rngs[i]`` as they are, the others untouched;
+    clears ``_done[mask]`` and sets ``_last_obs``; and the state ``_rngs``, ``_done``,
+    ``_bounds`` (the default ``_diverges`` checks the state against it).
     """
 
     #: the class default; an instance sets its own with :meth:`_set_autoreset_mode`
@@ -235,36 +246,24 @@ class BatchStep:
         """Take ``mode`` (see :func:`set_autoreset_mode`)."""
         set_autoreset_mode(self, mode)
 
-    def _more_checks(self, x_new, extra, non_finite, beyond):
-        return non_finite, beyond
+    def _diverges(self, x_new, extra):
+        return state_check(x_new, self._bounds, ARRAY)
 
     def step(self, actions):
         if not self._rngs:
             raise gym.error.ResetNeeded(f"{self.env_id}: call reset() before step()")
-        a = self._check(actions)
         mode = self.autoreset_mode
         if mode is gym.vector.AutoresetMode.NEXT_STEP:
             resetting = self._done.copy()
-            live = ~resetting
-            idle = resetting
             frozen = None
         else:
             # SAME_STEP: no env is done here (each was reset in the call it ended);
             # DISABLED: the ended envs stay frozen until a masked reset
             resetting = np.zeros_like(self._done)
-            idle = self._done.copy()
-            live = ~idle
-            frozen = idle if idle.any() else None
+            frozen = self._done.copy() if self._done.any() else None
         self._frozen = frozen
-        x_new, extra = self._advance(a, resetting)
-        non_finite, beyond = self._more_checks(x_new, extra, *divergence(x_new, self._bounds, ARRAY))
-        bad = non_finite | beyond
-        self._commit(live, bad, x_new, extra)
-        obs, reward, task_done, bad_outputs = self._outputs()
-        if bad_outputs is not None:
-            bad = bad | bad_outputs
-        obs, reward, terminated, truncated, diverged = batch_outcome(
-            live, bad, obs, self._last_obs, reward, task_done, self._k, self.max_steps)
+        obs, reward, terminated, truncated, infos = protocol_step(
+            self, actions, ARRAY, ~self._done, resetting)
         if frozen is not None:  # (reward 0 already: a frozen env is not live)
             obs = np.where(frozen[:, None], self._last_obs, obs)
             terminated = terminated | (frozen & self._ended[0])
@@ -273,7 +272,6 @@ class BatchStep:
             self._ended = (terminated.copy(), truncated.copy())
         self._last_obs = obs.copy()
         self._done = terminated | truncated
-        infos = self._step_infos(idle, diverged, beyond, extra)
         if mode is gym.vector.AutoresetMode.SAME_STEP and self._done.any():
             obs, infos = self._reset_ended(obs, infos)
         return obs, reward, terminated, truncated, infos

@@ -26,8 +26,8 @@ from smc_gym.config import (
 )
 from smc_gym.dynamics import usv as dyn
 from smc_gym.dynamics.integrators import rk4
-from smc_gym.envs.base import validate_action
-from smc_gym.envs.step import NON_FINITE, EpisodeStep, divergence
+from smc_gym.envs import step as sp
+from smc_gym.envs.base import F64, validate_action
 from smc_gym.envs.usv_task import (  # noqa: F401 - re-exported: the env card's constants and facts
     DS_RANGE,
     EFFORT_WEIGHT,
@@ -48,7 +48,7 @@ from smc_gym.render import RealTimeMetadata, RenderedEnv
 from smc_gym.scenarios import Scenario, resolve_scenario
 
 
-class USVFormationParallelEnv(RenderedEnv, EpisodeStep, ParallelEnv):
+class USVFormationParallelEnv(RenderedEnv, sp.EpisodeStep, ParallelEnv):
     """## Description
 
     Leader-follower formation of fully actuated unmanned surface vehicles, after D. Wang, M.
@@ -216,10 +216,20 @@ class USVFormationParallelEnv(RenderedEnv, EpisodeStep, ParallelEnv):
 
         n = sc.n_followers
         self.n_followers = n
+        self._diverged_reward = (0.0,) * n  # the rewards of a diverged step
         self.possible_agents = [f"usv_{i + 1}" for i in range(n)]
+        # where each info array sits in the infos' one buffer: per key over all agents, per agent
+        size_n = [size * n for _, size in INFO_ARRAYS]
+        starts = [sum(size_n[:j]) for j in range(len(size_n))]
+        self._key_spans = tuple((key, slice(k, k + s)) for (key, _), k, s in zip(INFO_ARRAYS, starts, size_n))
+        self._agent_spans = tuple(
+            (agent, tuple((key, slice(k + size * i, k + size * (i + 1))) for (key, size), k in zip(INFO_ARRAYS, starts)))
+            for i, agent in enumerate(self.possible_agents))
         self.agents: list[str] = []
         adj = sc.adjacency
         self.task = task = FormationTask(adj, sc.offsets)  # graph, observation, z, reward (written once)
+        self._obs_spans = tuple((a, slice(i * task.obs_size, (i + 1) * task.obs_size))
+                                for i, a in enumerate(self.possible_agents))
         self._offsets = sc.offsets
         self._consts = task.constants()
         d_max = task.max_in_degree
@@ -310,8 +320,7 @@ class USVFormationParallelEnv(RenderedEnv, EpisodeStep, ParallelEnv):
         self.agents = list(self.possible_agents)
         self._acc = [self._measure_acc(0.0, x, u) for x, u in zip(self._x, self._u)]
         self._update_leader()
-        obs = self._observations()
-        self._last_obs = obs
+        self._last_obs = obs = self._observations()
         if self.render_mode is not None:
             self._history = [self._snapshot()]
         return self._per_agent(obs.copy()), self._infos()
@@ -320,7 +329,7 @@ class USVFormationParallelEnv(RenderedEnv, EpisodeStep, ParallelEnv):
         if not self.agents:
             raise gym.error.ResetNeeded(self.reset_needed_message())
         agents = self.agents
-        obs, rewards, terminated, truncated, infos = self._step(self._check_actions(actions))
+        obs, rewards, terminated, truncated, infos = sp.protocol_step(self, actions)  # smc_gym.envs.step
         return (self._per_agent(obs), dict(zip(agents, rewards)), dict.fromkeys(agents, terminated),
                 dict.fromkeys(agents, truncated), infos)
 
@@ -328,72 +337,69 @@ class USVFormationParallelEnv(RenderedEnv, EpisodeStep, ParallelEnv):
         """Why a step is refused: never reset, or the episode (every agent) has ended."""
         if not self._x:
             return f"{self.env_id}: call reset() before step()"
-        return (
-            f"{self.env_id}: the episode has ended (terminated or truncated at t = {self._t:.6g} s, "
-            f"step {self._k} of {self.max_steps}; no live agents); call reset() before step()"
-        )
+        return (f"{self.env_id}: the episode has ended (terminated or truncated at t = {self._t:.6g} s, "
+                f"step {self._k} of {self.max_steps}; no live agents); call reset() before step()")
 
     def _per_agent(self, flat: np.ndarray) -> dict:
         """{agent: its observation}, views of the flat array of all agents' observations."""
-        n = self.nominal.obs_size
-        return {a: flat[i * n:(i + 1) * n] for i, a in enumerate(self.possible_agents)}
+        return {a: flat[span] for a, span in self._obs_spans}
 
-    def _step(self, us: list[list[float]]):
-        """One control step under already validated and clipped body-frame actions, one list
-        [tau_u, tau_v, tau_r] per follower in ``possible_agents`` order (the single-agent view
-        validates its stacked action once and calls this directly).
-
-        Returns ``(obs, rewards, terminated, truncated, infos)``: all agents' observations in
-        one fresh flat array, the rewards as a list, the shared flags, the per-agent infos.
-        The protocol is :class:`smc_gym.envs.step.EpisodeStep`'s; its plant parts follow."""
-        return self._protocol_step(us, self._t)
-
-    def _integrate(self, t0, us, _):
-        t1 = (self._k + 1) * self.dt
+    # --------------- the step protocol's hooks (smc_gym.envs.step.protocol_step; the view's own _check)
+    # actions: clipped [tau_u, tau_v, tau_r] per follower; obs: one flat array; rewards per agent
+    def _integrate(self, us, resetting):
+        t0, t1 = self._t, (self._k + 1) * self.dt
         if self._stepper is not None:  # compiled, same floats and checks
-            x_new, acc, reason = self._stepper(t0, t1, self._x, us)
-            return x_new, reason, acc
+            x_new, acc, why = self._stepper(t0, t1, self._x, us)
+            return x_new, (us, acc, why)
         cache = getattr(self._f, "cache", None)
         if cache is not None:
             cache.clear()  # tau_w at this step's stage times, shared by the followers
         x_new = [rk4(self._f, t0, x, u, self.dt, self.substeps) for x, u in zip(self._x, us)]
-        reason = divergence([v for x in x_new for v in x], self._bound_list)
+        why = sp.divergence([v for x in x_new for v in x], self._bound_list)
         acc = None
-        if reason is None:
+        if why is None:
             acc = [self._measure_acc(t1, x, u) for x, u in zip(x_new, us)]
             if not all(math.isfinite(v) for a in acc for v in a):
-                reason = NON_FINITE
-        return x_new, reason, acc
+                why = sp.NON_FINITE
+        return x_new, (us, acc, why)
 
-    def _diverged_info(self, us, t1) -> dict:
-        self._u = us
-        self._t = t1
-        return self._infos()
+    def _diverges(self, x_new, extra):
+        why = extra[2]  # the state's check and the accelerations', in _integrate
+        return (False, False) if why is None else (True, why == sp.BEYOND_BOUNDS)
 
-    def _commit(self, x_new, us, t1, acc):
-        self._x, self._u, self._acc, self._t = x_new, us, acc, t1
+    def _commit(self, live, bad, x_new, extra):
+        self._k += 1
+        us, acc, _ = extra
+        if bad:  # the last finite state, leader and acceleration; the applied control and t_(k+1)
+            self._u, self._t = us, self._k * self.dt
+            return None, 0.0, False, False
+        self._x, self._u, self._acc, self._t = x_new, us, acc, self._k * self.dt
         self._update_leader()
-        obs = self._observations()
-        self._last_obs = obs
-        return obs.copy(), self._rewards(), False
+        self._last_obs = obs = self._observations()
+        return obs, self._rewards(), False, False
+
+    def _step_infos(self, live, diverged, beyond, terminated, truncated, extra) -> dict:
+        if terminated or truncated:
+            self._end_episode()
+        infos = self._infos()
+        if diverged:
+            why = sp.reason(beyond)
+            for inf in infos.values():
+                inf["diverged"] = True
+                inf["termination"] = why
+        elif self._history is not None:
+            self._record()
+        return infos
 
     def _end_episode(self) -> None:
         self.agents = []
-
-    @staticmethod
-    def _mark_diverged(infos: dict, reason: str) -> None:
-        for inf in infos.values():
-            inf["diverged"] = True
-            inf["termination"] = reason
-
-    _diverged_reward = property(lambda self: [0.0] * self.n_followers)
 
     def _record(self) -> None:
         self._history.append(self._snapshot())
         if self.render_mode == "human":
             self.render()
 
-    def _check_actions(self, actions: Any) -> list[list[float]]:
+    def _check(self, actions: Any) -> list[list[float]]:
         if not isinstance(actions, dict):
             raise InvalidActionError(
                 f"{self.env_id}: actions must be a dict {{agent: array of shape (3,)}} for agents {self.agents}, "
@@ -426,52 +432,50 @@ class USVFormationParallelEnv(RenderedEnv, EpisodeStep, ParallelEnv):
         class docstring), and each z_i (docs/usv.md#graph-and-formation-errors) into ``self._z``
         (:meth:`FormationTask.observe`)."""
         flat, self._z = self.task.observe(self._x, self._acc, self._lead, self._t, self._consts, SCALAR)
-        return np.array(flat, dtype=np.float64)
+        return np.array(flat, dtype=F64)
 
     def _rewards(self) -> list:
         """Per agent: -dt [sum_c (z_c / zs_c)^2 + 0.01 sum_c (tau_c / tau_max_c)^2] (class docstring)."""
         return self.task.rewards(self._z, self._u, self.dt)
 
     def _infos(self) -> dict:
-        """Per-agent info dicts. Their arrays (:data:`INFO_ARRAYS`) are views of one fresh
-        float64 buffer laid out key by key over the agents (state of usv_1, usv_2, ..., then
-        reference, ...): ``self._stacked`` holds one view per key over all agents, which the
-        single-agent view hands out as its concatenated arrays."""
-        eta_l = self._lead[0]
+        """Per-agent info dicts. Their arrays (:data:`INFO_ARRAYS`) are views of one fresh float64
+        buffer ``self._flat`` laid out key by key over the agents (state of usv_1, usv_2, ..., then
+        reference, ...): the single-agent view hands out a view per key (:meth:`stacked_infos`)."""
+        l0, l1, l2 = self._lead[0]
         ds, mode = self._ep.disturbance_scale, self._ep.deltad_mode
-        tw = [ds * v for v in dyn.tau_w(self._t, SCALAR)]  # the same for every follower
-        state: list = []
-        ref: list = []
-        zs: list = []
-        us: list = []
-        dist: list = []
-        acc: list = []
-        for x, off, z, u, a in zip(self._x, self._offsets, self._z, self._u, self._acc):
-            state += x
-            ref += (eta_l[0] + off[0], eta_l[1] + off[1], eta_l[2] + off[2])
-            zs += z
-            us += u
-            dist += tw
-            dist += [ds * v for v in dyn.delta_d(x[3], x[4], x[5], mode, SCALAR)]
-            acc += a
-        flat = np.array(state + ref + zs + us + dist + acc, dtype=np.float64)
-        n = self.n_followers
-        stacked, k = {}, 0
-        for key, size in INFO_ARRAYS:
-            stacked[key] = flat[k:k + size * n]
-            k += size * n
-        self._stacked = stacked
+        tw = dyn.wave(self._t, ds, math.sin, math.cos)  # ds tau_w(t), the same for every follower
+        xs = self._x
+        buf: list = []
+        for x in xs:
+            buf += x
+        for off in self._offsets:
+            buf += (l0 + off[0], l1 + off[1], l2 + off[2])
+        for v in (*self._z, *self._u):
+            buf += v
+        for x in xs:
+            d0, d1, d2 = dyn.delta_d(x[3], x[4], x[5], mode, SCALAR)
+            buf += tw
+            buf += (ds * d0, ds * d1, ds * d2)
+        for a in self._acc:
+            buf += a
+        self._flat = flat = np.array(buf, dtype=F64)
+        t = self._t
         out = {}
-        for i, agent in enumerate(self.possible_agents):
-            inf = {"t": self._t}
-            for key, size in INFO_ARRAYS:
-                inf[key] = stacked[key][size * i:size * (i + 1)]
+        for agent, spans in self._agent_spans:
+            inf = {"t": t}
+            for key, span in spans:
+                inf[key] = flat[span]
             inf["disturbance_scale"] = ds
             inf["diverged"] = False
             out[agent] = inf
         return out
 
-    _info = _infos  # the protocol's name for the info of a step
+    def stacked_infos(self, out: dict) -> dict:
+        """``out`` with, per info array, that of all agents (agent after agent): views of the last infos' buffer."""
+        for key, span in self._key_spans:
+            out[key] = self._flat[span]
+        return out
 
     def state(self) -> np.ndarray:
         """Global view: [eta_i, nu_i] per follower (6 N), z_i (3 N), eta_L, etadot_L, etaddot_L, t."""

@@ -9,7 +9,8 @@ import numpy as np
 from gymnasium import spaces
 
 from smc_gym.envs.base import action_list
-from smc_gym.envs.usv_formation import INFO_ARRAYS, USVFormationParallelEnv
+from smc_gym.envs.step import protocol_step
+from smc_gym.envs.usv_formation import USVFormationParallelEnv
 from smc_gym.errors import InvalidActionError
 from smc_gym.render import RealTimeMetadata
 
@@ -112,8 +113,15 @@ class USVFormationGymEnv(gym.Env):
         return self.par._last_obs.copy(), self._stack(infos)
 
     def step(self, action):
-        if not self.par.agents:
-            raise gym.error.ResetNeeded(self.par.reset_needed_message().replace(self.par.env_id, self.env_id, 1))
+        par = self.par
+        if not par.agents:
+            raise gym.error.ResetNeeded(par.reset_needed_message().replace(par.env_id, self.env_id, 1))
+        # the parallel env's step protocol (smc_gym.envs.step.protocol_step), this view's check
+        obs, rew, terminated, truncated, infos = protocol_step(par, action, check=self._check)
+        return obs, float(sum(rew)), terminated, truncated and not terminated, self._stack(infos)
+
+    def _check(self, action) -> list[list[float]]:
+        """The stacked action validated and clipped, split per follower (the parallel env's layout)."""
         try:
             u = action_list(action, self._act_low, self._act_high, self._lo_list, self._hi_list, self.env_id)
         except InvalidActionError as exc:
@@ -121,17 +129,14 @@ class USVFormationGymEnv(gym.Env):
                 f"{exc} (expected the {self.n_followers} followers' body-frame [tau_u, tau_v, tau_r] stacked in the "
                 f"order {self.agents})"
             ) from None
-        # validated and clipped above: the parallel env need not check it again
-        obs, rew, terminated, truncated, infos = self.par._step([u[3 * i:3 * i + 3] for i in range(self.n_followers)])
-        return obs, float(sum(rew)), terminated, truncated and not terminated, self._stack(infos)
+        return [u[3 * i:3 * i + 3] for i in range(self.n_followers)]
 
     def _stack(self, infos: dict) -> dict:
-        """The per-agent infos concatenated in agent order: the parallel env keeps each array
-        of all agents as one view (``_stacked``) of the buffer the per-agent arrays view."""
+        """The per-agent infos concatenated in agent order: each array of all agents is one
+        view (:meth:`~USVFormationParallelEnv.stacked_infos`) of the buffer the per-agent
+        arrays view."""
         first = infos[self.agents[0]]
-        out: dict[str, Any] = {"t": first["t"], "diverged": first["diverged"]}
-        for k, _ in INFO_ARRAYS:
-            out[k] = self.par._stacked[k]
+        out = self.par.stacked_infos({"t": first["t"], "diverged": first["diverged"]})
         out["disturbance_scale"] = first["disturbance_scale"]
         if "termination" in first:
             out["termination"] = first["termination"]

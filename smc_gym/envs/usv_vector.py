@@ -55,7 +55,7 @@ from smc_gym import jit
 from smc_gym.backend import ARRAY, SCALAR
 from smc_gym.dynamics import usv as dyn
 from smc_gym.dynamics.integrators import rk4
-from smc_gym.envs.step import BatchStep
+from smc_gym.envs.step import BatchStep, divergence
 from smc_gym.envs.usv_single import USVFormationGymEnv
 from smc_gym.envs.usv_task import DS_RANGE, STATE_BOUNDS, measured_accel
 from smc_gym.envs.vector import same_step
@@ -181,10 +181,9 @@ class USVFormationVectorEnv(BatchStep, VectorEnv):
         self._done = self._done & ~mask
         return obs, self._infos(mask, np.zeros(N, dtype=bool), None)
 
-    # --------------------------------------------------------------------------- step
     # ------------------------------------------------ the step protocol's plant parts
-    # (the protocol itself is smc_gym.envs.step.BatchStep.step)
-    def _advance(self, a, resetting):
+    # (the protocol itself is smc_gym.envs.step.protocol_step, run by BatchStep.step)
+    def _integrate(self, a, resetting):
         N, n = self.num_envs, self.n_followers
         # U[c, f, e] = a[e, 3 f + c]
         u = np.ascontiguousarray(a.T.reshape(n, 3, N).transpose(1, 0, 2))
@@ -205,12 +204,14 @@ class USVFormationVectorEnv(BatchStep, VectorEnv):
             acc = self._measure(k, t, x, u)
         return x, (u, k, t, acc)
 
-    def _more_checks(self, x, extra, nonfinite, beyond):
-        """A non-finite measured acceleration ends the episode too (the single env's checks)."""
+    def _diverges(self, x, extra):
+        """The state's check, then a non-finite measured acceleration ends the episode too (the
+        single env's checks, in its order)."""
+        nonfinite, beyond = divergence(x, self._bounds, ARRAY)
         nonfinite |= ~np.isfinite(extra[3]).all(axis=(0, 1)) & ~beyond
-        return nonfinite, beyond
+        return nonfinite | beyond, beyond
 
-    def _commit(self, live, bad, x, extra) -> None:
+    def _commit(self, live, bad, x, extra):
         u, k, t, acc = extra
         ok, frozen = ~(bad & live), self._frozen
         if frozen is not None:  # DISABLED: the ended envs keep state, time and step counter
@@ -218,11 +219,9 @@ class USVFormationVectorEnv(BatchStep, VectorEnv):
             u = np.where(frozen, 0.0, u)  # nothing applied
             k, t = np.where(frozen, self._k, k), np.where(frozen, self._t, t)
         self._commit_masked(ok, x, u, acc, k, t)
+        return self._observe(), self._rewards(), False, False
 
-    def _outputs(self):
-        return self._observe(), self._rewards(), False, None
-
-    def _step_infos(self, idle, diverged, beyond, extra) -> dict:
+    def _step_infos(self, live, diverged, beyond, terminated, truncated, extra) -> dict:
         N = self.num_envs
         reason = None
         if diverged.any():  # the single env's order of checks: non-finite state, bounds, acceleration

@@ -8,7 +8,8 @@ equations. Everything random happens per env, from env i's own generator, in the
 as in the single env (resets run the plant's scalar hooks), so vector env i with seed
 ``seed + i`` equals a single env reset with ``seed + i``, step by step. The divergence
 check, termination/truncation and the masks of diverged and autoresetting envs are the step
-protocol's (:func:`smc_gym.envs.step.divergence`, :func:`~smc_gym.envs.step.batch_outcome`).
+protocol's (:func:`smc_gym.envs.step.protocol_step`, the single env's too), whose hooks this
+class implements on (N,) masks.
 
 Autoreset: ``autoreset_mode=`` (a :class:`gymnasium.vector.AutoresetMode` or its value
 ``"NextStep"``, ``"SameStep"``, ``"Disabled"``), given to the entry point:
@@ -189,9 +190,8 @@ class SMCVectorEnv(BatchStep, VectorEnv):
         self._last_obs = obs.copy()
         return obs, self._infos(self._u.copy(), t)  # (control 0 in the reset rows)
 
-    # --------------------------------------------------------------------------- step
     # ------------------------------------------------ the step protocol's plant parts
-    # (the protocol itself is smc_gym.envs.step.BatchStep.step)
+    # (the protocol itself is smc_gym.envs.step.protocol_step, run by BatchStep.step)
     def _check(self, actions) -> np.ndarray:
         p, N = self.proto, self.num_envs
         a = np.asarray(actions)
@@ -205,7 +205,7 @@ class SMCVectorEnv(BatchStep, VectorEnv):
             raise InvalidActionError(f"{self.env_id}: actions must be finite; envs {bad} are not")
         return np.minimum(np.maximum(a, self._low), self._high)
 
-    def _advance(self, a, resetting):
+    def _integrate(self, a, resetting):
         p, N = self.proto, self.num_envs
         if resetting.any():
             idx = np.flatnonzero(resetting)
@@ -223,7 +223,7 @@ class SMCVectorEnv(BatchStep, VectorEnv):
             x_new = self._stepper(t0, self._x, u)
         return x_new, (u, _rows(u, N), aux)
 
-    def _commit(self, live, bad, x_new, extra) -> None:
+    def _commit(self, live, bad, x_new, extra):
         p, N = self.proto, self.num_envs
         u, u_arr, aux = extra
         ok = live & ~bad
@@ -240,7 +240,7 @@ class SMCVectorEnv(BatchStep, VectorEnv):
         noise = self._take_noise(ok)
         new_aux = p._update_aux(list(aux_arr), list(self._x), u, self._ep_b, noise, ARRAY)
         new_aux = _rows(new_aux, N) if new_aux else self._aux
-        self._u_prev = u_prev = self._u
+        u_prev = self._u
         if every:
             self._aux, self._u = new_aux, u_arr
             self._k += 1
@@ -251,19 +251,17 @@ class SMCVectorEnv(BatchStep, VectorEnv):
             self._u[:, ok] = u_arr[:, ok]
             self._k[ok] += 1
             self._t[ok] = self._k[ok] * self.dt
-        self._t1 = self._batch_time()
-        self._ref = self._ref_b(self._t1, ARRAY)
-
-    def _outputs(self):
-        p, N, t1 = self.proto, self.num_envs, self._t1
+        self._t1 = t1 = self._batch_time()
+        self._ref = self._ref_b(t1, ARRAY)
+        # the outputs at t1
         obs = self._obs(t1)
-        reward = _rows([p._reward(t1, list(self._x), list(self._u), list(self._u_prev), self._ref, self._ep_b, ARRAY)], N)[0]
+        reward = _rows([p._reward(t1, list(self._x), list(self._u), list(u_prev), self._ref, self._ep_b, ARRAY)], N)[0]
         term_task = np.broadcast_to(np.asarray(p._termination(list(self._x), self._ref, ARRAY), dtype=bool), (N,))
         return obs, reward, term_task, ~(np.isfinite(obs).all(axis=1) & np.isfinite(reward))
 
-    def _step_infos(self, idle, diverged, beyond, extra) -> dict:
+    def _step_infos(self, live, diverged, beyond, terminated, truncated, extra) -> dict:
         ctrl = extra[1].copy()
-        ctrl[:, idle] = 0.0  # nothing applied to resetting / frozen envs
+        ctrl[:, ~live] = 0.0  # nothing applied to resetting / frozen envs
         infos = self._infos(ctrl, self._t1)
         infos["diverged"] = diverged
         if self._stalled is not None and self._stalled.any():
