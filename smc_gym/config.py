@@ -1,9 +1,13 @@
 """Typed, validated settings: env kwargs and the values a scenario sets for them.
 
-Each environment declares a schema ``{name: Param}``. Values are resolved in the order
-schema default < scenario setting < explicit env kwarg (an explicit ``None`` means "not
-given": the scenario's value). Everything is validated before any simulation starts; an
-error names the key, what was given and what is allowed.
+Each environment declares its settings as one frozen dataclass (a :class:`Settings`
+subclass, :mod:`smc_gym.envs.settings`), each field a :func:`setting` carrying its
+:class:`Param` (kind, default, range, doc with units); ``schema()`` is the ``{name: Param}``
+table read from those fields. Values are resolved in the order field default < scenario
+setting < explicit env kwarg (an explicit ``None`` means "not given": the scenario's value).
+Everything is validated before any simulation starts; an error names the key, what was
+given and what is allowed. The env keeps the result as ``env.cfg``, an instance of its
+settings class (attribute access ``cfg.torque_limit``; ``cfg["torque_limit"]`` reads the same).
 """
 
 from __future__ import annotations
@@ -12,8 +16,8 @@ import math
 import numbers
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
-from typing import Any
+from dataclasses import dataclass, field, fields
+from typing import Any, TypeVar
 
 import numpy as np
 
@@ -239,3 +243,44 @@ def resolve_settings(
             value = kwargs[name]
         out[name] = p.validate(name, value, where)
     return out
+
+
+def setting(kind: str, default: Any, doc: str = "", **kw: Any) -> Any:
+    """A field of a :class:`Settings` dataclass: ``default`` as the field's default and its
+    :class:`Param` (``kind``, ``doc`` with units, range/choices ``**kw``) as the field's metadata."""
+    return field(default=default, metadata={"param": Param(kind, default, doc, **kw)})
+
+
+S = TypeVar("S", bound="Settings")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """Base of an env's typed settings: a frozen dataclass whose fields are made with :func:`setting`.
+
+    ``cls.schema()`` gives the ``{name: Param}`` table, ``cls.resolve(...)`` the validated
+    instance (field default < scenario setting < explicit kwarg). An instance also reads by
+    key (``cfg["name"]``, ``"name" in cfg``, ``cfg.keys()``), as the dict it replaces.
+    """
+
+    @classmethod
+    def schema(cls) -> dict[str, Param]:
+        return {f.name: f.metadata["param"] for f in fields(cls)}
+
+    @classmethod
+    def resolve(cls: type[S], scenario_settings: Mapping[str, Any], kwargs: Mapping[str, Any], where: str) -> S:
+        return cls(**resolve_settings(cls.schema(), scenario_settings, kwargs, where))
+
+    def __getitem__(self, name: str) -> Any:
+        if not isinstance(name, str) or name not in self.__dataclass_fields__:
+            raise KeyError(name)
+        return getattr(self, name)
+
+    def __contains__(self, name: object) -> bool:
+        return name in self.__dataclass_fields__
+
+    def keys(self) -> list[str]:
+        return list(self.__dataclass_fields__)
+
+    def as_dict(self) -> dict[str, Any]:
+        return {k: getattr(self, k) for k in self.__dataclass_fields__}

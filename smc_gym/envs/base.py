@@ -4,7 +4,8 @@ A plant env declares its state/observation/action tables, a settings schema and 
 of pure hooks written over state components with a backend ``xp`` (see
 :mod:`smc_gym.backend`); this class does the rest, identically for every plant:
 
-* settings: schema default < scenario setting < explicit kwarg, validated before anything runs;
+* settings: one frozen dataclass per plant (``settings_type``, :mod:`smc_gym.envs.settings`),
+  field default < scenario setting < explicit kwarg, validated before anything runs;
 * ``reset(seed=...)``: one random stream (``self.np_random``); draws, in this order, the
   scenario's initial state, the reference values, the episode's random parameters
   (``_sample_params``), then per-step measurement noise in blocks (same numbers as one draw
@@ -39,11 +40,7 @@ import numpy as np
 from gymnasium import spaces
 
 from smc_gym.backend import SCALAR
-from smc_gym.config import (
-    Param,
-    resolve_settings,
-    time_settings,
-)
+from smc_gym.config import Param, Settings, time_settings
 from smc_gym.dynamics.integrators import rk4
 from smc_gym.envs.step import EpisodeStep, protocol_step, reason
 from smc_gym.errors import ConfigError, InvalidActionError
@@ -106,6 +103,8 @@ class SMCEnv(RenderedEnv, EpisodeStep, gym.Env):
     noise_dim: ClassVar[int] = 0  # standard-normal draws per step for the sensors
     state_bounds: ClassVar[tuple[float, ...] | None] = None  # |x_i| above this -> diverged
     info_arrays: ClassVar[tuple[tuple[str, int], ...]] = ()  # plant arrays of info: (name, size), see _info_values
+    # the typed settings (smc_gym/envs/settings.py) and the {name: Param} table read from them
+    settings_type: ClassVar[type[Settings]] = Settings
     schema: ClassVar[dict[str, Param]] = {}
 
     def __init__(
@@ -119,10 +118,9 @@ class SMCEnv(RenderedEnv, EpisodeStep, gym.Env):
         **kwargs: Any,
     ) -> None:
         self.scenario: Scenario = resolve_scenario(scenario, self.plant)
-        self.cfg: dict[str, Any] = resolve_settings(
-            self.schema, self.scenario.settings, kwargs, f"{self.env_id} (scenario {self.scenario.name!r})"
-        )
         where = f"{self.env_id} (scenario {self.scenario.name!r})"
+        # the frozen settings instance (field default < scenario setting < explicit kwarg)
+        self.cfg = self.settings_type.resolve(self.scenario.settings, kwargs, where)
         self.dt, self.duration, self.substeps, self.max_steps = time_settings(
             dt, duration, substeps, (self.default_dt, self.scenario.duration, self.default_substeps), where)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:

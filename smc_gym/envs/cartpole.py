@@ -6,9 +6,9 @@ import math
 from dataclasses import dataclass
 
 from smc_gym import jit
-from smc_gym.config import Param
 from smc_gym.dynamics import cartpole as cp
 from smc_gym.envs.base import SMCEnv
+from smc_gym.envs.settings import CartPoleSettings
 
 U_MAX = 50.0  # actuator limit |u| (N), docs/cartpole.md#actuator-limit-and-termination, chosen
 US_RANGE = (0.0, 1.5)  # uncertainty_scale="random" draws from here
@@ -105,18 +105,14 @@ class CartPoleEnv(SMCEnv):
     default_dt = 0.01
     default_substeps = 10
     state_bounds = (10.0, 1e4, 1e7, 1e6)
-    schema = {
-        "uncertainty_scale": Param("float", 1.0, "scale of Delta_f, Delta_g (-)", low=0.0, high=10.0, extra_choices=("random",)),
-        "disturbance_scale": Param("float", 1.0, "scale of d(t) = sin t (-)", low=0.0, high=10.0, extra_choices=("random",)),
-        "track_limit": Param("float", None, "terminate when |x_c| exceeds it (m); math.inf = no limit", low=0.0,
-                             allow_none=True, inf_off=True),
-    }
+    settings_type = CartPoleSettings  # smc_gym/envs/settings.py: every setting, its type, range and unit
+    schema = CartPoleSettings.schema()
 
     def _configure(self) -> None:
         self._true = cp.CartPoleParams()
         self._nominal = cp.CartPoleParams()
         self.l_d = 1.1  # disturbance bound known to the controllers (paper)
-        lim = self.cfg["track_limit"]
+        lim = self.cfg.track_limit
         self._track_limit = None if lim in (None, math.inf) else lim  # None: no limit
         self.jit = jit.enabled()  # compiled RK4 of the plant, one env or a batch (same floats), see smc_gym.jit
 
@@ -124,7 +120,7 @@ class CartPoleEnv(SMCEnv):
         return (U_MAX,)
 
     def _sample_params(self, rng):
-        us, ds = self.cfg["uncertainty_scale"], self.cfg["disturbance_scale"]
+        us, ds = self.cfg.uncertainty_scale, self.cfg.disturbance_scale
         if us == "random":
             us = float(rng.uniform(*US_RANGE))
         if ds == "random":

@@ -7,11 +7,11 @@ from dataclasses import dataclass
 
 from smc_gym import jit
 from smc_gym.backend import SCALAR
-from smc_gym.config import Param
 from smc_gym.disturbances.sensors import quantize
 from smc_gym.dynamics import hover as hv
 from smc_gym.envs.attitude import REFERENCE_OBS_NAMES
 from smc_gym.envs.base import SMCEnv
+from smc_gym.envs.settings import HoverSettings
 from smc_gym.errors import ConfigError
 
 DEG = math.pi / 180.0
@@ -183,62 +183,41 @@ class QuanserHoverEnv(SMCEnv):
     default_substeps = 1
     state_bounds = (2 * math.pi, 2 * math.pi, 1e3, 1e3, 1e3, 1e3)
     info_arrays = (("voltage", 4),)  # applied motor voltages (V), from _info_values
-    schema = {
-        "action_mode": Param("choice", "torque", "torque: body torques (N m); voltage: motor voltages (V)", choices=("torque", "voltage")),
-        "variant": Param("choice", "reconstructed", "defaults of mass_matrix, actuator_constants, voltage_limit", choices=("reconstructed", "paper_literal")),
-        "mass_matrix": Param("choice", None, "exact (Psi^T J Psi) or printed M22; None = variant's", choices=("exact", "printed"), allow_none=True),
-        "actuator_constants": Param("choice", None, "Kf, Kt source; None = variant's", choices=("quanser_manual", "paper_table1"), allow_none=True),
-        "voltage_limit": Param("float", None, "motor voltage clip (V); math.inf = no clip; None = variant's", low=1e-9, allow_none=True, inf_off=True),
-        "yaw_sign": Param("choice", 1, "+1: front/back pair gives +tau_psi", choices=(1, -1)),
-        "bias_voltage": Param("float", 0.0, "allocation bias: T_cmd = 4 Kf bias (V)", low=-1e3, high=1e3),
-        "encoder_counts": Param("int", 8192, "encoder counts per revolution; math.inf = ideal angles", low=1, inf_off=True),
-        "rate_filter_wc": Param("float", 50.0, "rate-estimate filter corner (rad/s); math.inf = true rates", low=1e-9, inf_off=True),
-        "motor_tau": Param("float", None, "first-order motor lag (s); None = no lag", low=1e-9, allow_none=True),
-        "failed_motor": Param("choice", 1, "motor disabled at motor_off_time (1 back, 2 right, 3 front, 4 left)", choices=(1, 2, 3, 4)),
-        "motor_off_time": Param("float", None, "failed_motor gives 0 V for t_k >= this (s); math.inf = never", low=0.0, allow_none=True, inf_off=True),
-        "added_mass": Param("float", 0.115, "point mass at the front motor tip (kg)", low=0.0, high=10.0),
-        "mass_time": Param("float", None, "the added mass is attached for t_k >= this (s); math.inf = never", low=0.0, allow_none=True, inf_off=True),
-        "pushes": Param("bool", False, "half-sine manual pushes (docs/hover.md#manual-pushes)"),
-        "push_mode": Param("choice", "fixed", "fixed train of docs/hover.md#manual-pushes or random per episode", choices=("fixed", "random")),
-        "push_amplitude": Param("vector", (0.10, 0.10, 0.03), "pulse amplitudes roll, pitch, yaw (N m)", low=0.0, length=3),
-        "push_window": Param("vector", (30.0, 44.0), "random pulse start times ~ U[a, b] (s)", low=0.0, length=2),
-        "inertia_scale": Param("float", 1.0, "true J = scale x nominal J (-)", low=0.01, high=100.0, extra_choices=("random",)),
-        "disturbance_scale": Param("float", 1.0, "scale of pushes and gext_bias (-)", low=0.0, high=100.0, extra_choices=("random",)),
-        "gext_bias": Param("vector", (0.0, 0.0, 0.0), "constant Gamma_ext (N m)", low=-100.0, high=100.0, length=3),
-    }
+    settings_type = HoverSettings  # smc_gym/envs/settings.py: every setting, its type, range and unit
+    schema = HoverSettings.schema()
 
     # ---------------------------------------------------------------------- configuration
     def _configure(self) -> None:
         c = self.cfg
         self.jit = jit.enabled()  # compiled RK4 of the plant (same floats), see smc_gym.jit
-        literal = c["variant"] == "paper_literal"
-        mm = c["mass_matrix"] or ("printed" if literal else "exact")
-        ac = c["actuator_constants"] or ("paper_table1" if literal else "quanser_manual")
-        vl = c["voltage_limit"]
+        literal = c.variant == "paper_literal"
+        mm = c.mass_matrix or ("printed" if literal else "exact")
+        ac = c.actuator_constants or ("paper_table1" if literal else "quanser_manual")
+        vl = c.voltage_limit
         if vl is None:
             vl = math.inf if literal else hv.V_RATING
         # internally None = off (no clip, ideal angles, true rates, never)
         self.mass_matrix_mode, self.actuator_constants, self.voltage_limit = mm, ac, (None if vl == math.inf else float(vl))
         kf, kt = (hv.KF_MANUAL, hv.KT_MANUAL) if ac == "quanser_manual" else (hv.KF_TABLE1, hv.KT_TABLE1)
         self._nominal = hv.HoverParams(
-            Kf=kf, Kt=kt, yaw_sign=float(c["yaw_sign"]), m22_printed=1.0 if mm == "printed" else 0.0,
-            bias_voltage=c["bias_voltage"],
+            Kf=kf, Kt=kt, yaw_sign=float(c.yaw_sign), m22_printed=1.0 if mm == "printed" else 0.0,
+            bias_voltage=c.bias_voltage,
         )
         self._true = self._nominal  # the actuators are known; J is scaled per episode
         p = self._nominal
         self._T_cmd = 4.0 * p.Kf * p.bias_voltage
-        self._q = None if c["encoder_counts"] == math.inf else 2.0 * math.pi / c["encoder_counts"]
-        self._a_rate = None if c["rate_filter_wc"] == math.inf else math.exp(-c["rate_filter_wc"] * self.dt)
-        self._lag = None if c["motor_tau"] is None else 1.0 - math.exp(-self.dt / c["motor_tau"])
-        self._failed = int(c["failed_motor"]) - 1
-        ma, l = c["added_mass"], p.l
+        self._q = None if c.encoder_counts == math.inf else 2.0 * math.pi / c.encoder_counts
+        self._a_rate = None if c.rate_filter_wc == math.inf else math.exp(-c.rate_filter_wc * self.dt)
+        self._lag = None if c.motor_tau is None else 1.0 - math.exp(-self.dt / c.motor_tau)
+        self._failed = int(c.failed_motor) - 1
+        ma, l = c.added_mass, p.l
         self._dJ = ma * l * l  # inertia of the added mass about y and z (kg m^2)
         self._magl = ma * p.g * l  # its gravity torque scale (N m)
         self._half = 0.5 * self.dt  # events switch on at the first t_k >= t_event - dt/2
-        self._torque_mode = c["action_mode"] == "torque"
-        self._t_off = None if c["motor_off_time"] in (None, math.inf) else c["motor_off_time"] - self._half
-        self._t_mass = None if c["mass_time"] in (None, math.inf) else c["mass_time"] - self._half
-        self._no_ext = not c["pushes"] and not any(c["gext_bias"])
+        self._torque_mode = c.action_mode == "torque"
+        self._t_off = None if c.motor_off_time in (None, math.inf) else c.motor_off_time - self._half
+        self._t_mass = None if c.mass_time in (None, math.inf) else c.mass_time - self._half
+        self._no_ext = not c.pushes and not any(c.gext_bias)
         # the same settings as floats for hv.motor_voltages and the compiled step (inf / -1: off)
         inf = math.inf
         self._vlim = inf if self.voltage_limit is None else self.voltage_limit
@@ -246,29 +225,29 @@ class QuanserHoverEnv(SMCEnv):
         self._t_mass_f = inf if self._t_mass is None else self._t_mass
         self._lag_f = -1.0 if self._lag is None else self._lag
         self._k_rate = None if self._a_rate is None else (1.0 - self._a_rate) / self.dt
-        if self.cfg["push_window"][0] > self.cfg["push_window"][1]:
+        if self.cfg.push_window[0] > self.cfg.push_window[1]:
             raise ConfigError(f"{self.env_id}: push_window must be (a, b) with a <= b, got {self.cfg['push_window']}")
 
     def action_high(self):
-        if self.cfg["action_mode"] == "torque":
+        if self.cfg.action_mode == "torque":
             return TORQUE_HIGH
         v = 1e6 if self.voltage_limit is None else self.voltage_limit
         return (v, v, v, v)
 
     def _sample_params(self, rng):
         c = self.cfg
-        isc, dsc = c["inertia_scale"], c["disturbance_scale"]
+        isc, dsc = c.inertia_scale, c.disturbance_scale
         if isc == "random":
             isc = float(rng.uniform(*IS_RANGE))
         if dsc == "random":
             dsc = float(rng.uniform(*DS_RANGE))
-        amp = c["push_amplitude"]
+        amp = c.push_amplitude
         t0s, signs = [], []
-        if c["pushes"] and c["push_mode"] == "fixed":
+        if c.pushes and c.push_mode == "fixed":
             t0s = [t0 for t0, _ in FIXED_PUSHES]
             signs = [[float(v) for v in sg] for _, sg in FIXED_PUSHES]
-        elif c["pushes"]:
-            a, b = c["push_window"]
+        elif c.pushes:
+            a, b = c.push_window
             t0s = rng.uniform(a, b, N_PULSES).tolist()
             axis = rng.integers(0, 4, N_PULSES).tolist()
             sgn = rng.choice([-1.0, 1.0], N_PULSES).tolist()
@@ -286,7 +265,7 @@ class QuanserHoverEnv(SMCEnv):
             Jxx=isc * p.Jxx,
             Jyy=isc * p.Jyy,
             Jzz=isc * p.Jzz,
-            gext=tuple(dsc * g for g in c["gext_bias"]),
+            gext=tuple(dsc * g for g in c.gext_bias),
             push_t0=tuple(t0s),
             push_c=tuple(math.cos(w * t0) for t0 in t0s),
             push_s=tuple(math.sin(w * t0) for t0 in t0s),
@@ -299,7 +278,7 @@ class QuanserHoverEnv(SMCEnv):
     def _gext(self, t, ep, xp) -> list:
         """Gamma_ext(t) (N m): the pushes plus the constant bias (both already scaled)."""
         g0, g1, g2 = ep.gext
-        if not self.cfg["pushes"]:
+        if not self.cfg.pushes:
             z = t * 0.0
             return [g0 + z, g1 + z, g2 + z]
         p = hv.pulse_torque(t, ep.push_t0, ep.push_c, ep.push_s, ep.push_roll, ep.push_pitch, ep.push_yaw, PULSE_WIDTH, xp)
@@ -307,7 +286,7 @@ class QuanserHoverEnv(SMCEnv):
 
     def _plant_constants(self, ep) -> tuple:
         """The episode's :func:`~smc_gym.dynamics.hover.plant_constants`."""
-        push = self.cfg["pushes"]
+        push = self.cfg.pushes
         return hv.plant_constants(ep.Jxx, ep.Jyy, ep.Jzz, self._dJ, self._magl, self._nominal.m22_printed, ep.gext, push,
                                   PULSE_WIDTH, *((ep.push_t0, ep.push_c, ep.push_s, ep.push_roll, ep.push_pitch,
                                                   ep.push_yaw) if push else ((),) * 6))

@@ -7,13 +7,12 @@ from dataclasses import dataclass
 
 from smc_gym import jit
 from smc_gym.backend import SCALAR
-from smc_gym.config import Param
 from smc_gym.dynamics import qtr as qd
 from smc_gym.envs.attitude import REFERENCE_OBS_NAMES
 from smc_gym.envs.base import SMCEnv
+from smc_gym.envs.settings import NO_CLIP_BOUND, QTRSettings  # noqa: F401 - NO_CLIP_BOUND re-exported
 
 DEG = math.pi / 180.0
-NO_CLIP_BOUND = 1.0e4  # action Box (N m) with torque_limit=math.inf: finite, never reached (peak ~1.7 kN m)
 INERTIA_RANGE = (0.88, 1.12)  # inertia_scale="random": one factor per entry per episode
 DS_RANGE = (0.0, 2.0)  # disturbance_scale="random"
 FILTER_WC = 50.0  # measurement filter 50 / (s + 50) (rad/s), paper section 7
@@ -141,35 +140,22 @@ class QTRAttitudeEnv(SMCEnv):
     default_substeps = 1
     noise_dim = 3
     state_bounds = (0.5 * math.pi, 1e3, 0.5 * math.pi, 1e3, 0.5 * math.pi, 1e3)
-    schema = {
-        "variant": Param("choice", "reconstructed", "reconstructed | paper_literal (printed dynamics)",
-                         choices=("reconstructed", "paper_literal")),
-        "dynamics": Param("choice", None, "rigid_body | printed; None follows variant",
-                          choices=qd.FORMS, allow_none=True),
-        "inertia_scale": Param("float", 1.12, "true/nominal factor on Ixx, Iyy, Izz, Ixz (-)",
-                               low=0.1, high=10.0, extra_choices=("random",)),
-        "disturbance_scale": Param("float", 1.0, "factor on Delta M(t) (-; Delta M in N m)",
-                                   low=0.0, high=100.0, extra_choices=("random",)),
-        "disturbance_entry": Param("choice", "torque", "where Delta M enters", choices=("torque", "acceleration")),
-        "noise_std_deg": Param("float", 0.05, "angle measurement noise std (deg)", low=0.0, high=10.0),
-        "measurement_filter": Param("bool", True, "apply the 50/(s+50) filter to the measured angles"),
-        "torque_limit": Param("float", 50.0, "per-axis torque clip (N m); math.inf = no clip",
-                              low=1e-6, high=NO_CLIP_BOUND, inf_off=True),
-    }
+    settings_type = QTRSettings  # smc_gym/envs/settings.py: every setting, its type, range and unit
+    schema = QTRSettings.schema()
 
     # ------------------------------------------------------------------------------ hooks
     def _configure(self) -> None:
         c = self.cfg
-        form = c["dynamics"]
+        form = c.dynamics
         if form is None:
-            form = "printed" if c["variant"] == "paper_literal" else "rigid_body"
+            form = "printed" if c.variant == "paper_literal" else "rigid_body"
         self.dynamics = form
         self._nominal = qd.QTRParams(form=form)
         self._nom_model = self._nominal.model
-        self.torque_limit = None if c["torque_limit"] == math.inf else c["torque_limit"]  # None: no clip
-        self._a = math.exp(-FILTER_WC * self.dt) if c["measurement_filter"] else 0.0
-        self._sd = c["noise_std_deg"] * DEG
-        self._torque_entry = c["disturbance_entry"] == "torque"
+        self.torque_limit = None if c.torque_limit == math.inf else c.torque_limit  # None: no clip
+        self._a = math.exp(-FILTER_WC * self.dt) if c.measurement_filter else 0.0
+        self._sd = c.noise_std_deg * DEG
+        self._torque_entry = c.disturbance_entry == "torque"
         self._dist_cache: tuple = (None, None)
         self._kernel = None  # smc_gym.dynamics.qtr_kernel.Stepper of the episode (compiled path only)
         self._dist_at: tuple | None = None  # (t, x, u, ep, value): info's disturbance the compiled step computed
@@ -180,9 +166,9 @@ class QTRAttitudeEnv(SMCEnv):
         return (lim, lim, lim)
 
     def _sample_params(self, rng):
-        s = self.cfg["inertia_scale"]
+        s = self.cfg.inertia_scale
         s = tuple(rng.uniform(*INERTIA_RANGE, size=4).tolist()) if s == "random" else (s,) * 4
-        ds = self.cfg["disturbance_scale"]
+        ds = self.cfg.disturbance_scale
         if ds == "random":
             ds = float(rng.uniform(*DS_RANGE))
         return QTREpisode(s, ds)

@@ -19,15 +19,14 @@ from smc_gym import jit
 from smc_gym.backend import SCALAR
 from smc_gym.config import (
     MAX_EPISODE_STEPS,
-    Param,
     integer_in,
-    resolve_settings,
     time_settings,
 )
 from smc_gym.dynamics import usv as dyn
 from smc_gym.dynamics.integrators import rk4
 from smc_gym.envs import step as sp
 from smc_gym.envs.base import F64, validate_action
+from smc_gym.envs.settings import USVSettings
 from smc_gym.envs.usv_task import (  # noqa: F401 - re-exported: the env card's constants and facts
     DS_RANGE,
     EFFORT_WEIGHT,
@@ -178,12 +177,8 @@ class USVFormationParallelEnv(RenderedEnv, sp.EpisodeStep, ParallelEnv):
     plant: ClassVar[str] = "usv"
     default_dt: ClassVar[float] = 0.01
     default_substeps: ClassVar[int] = 10
-    schema: ClassVar[dict[str, Param]] = {
-        "disturbance_scale": Param(
-            "float", 1.0, "scale of tau_w and Deltad (-)", low=0.0, high=10.0, extra_choices=("random",)
-        ),
-        "deltaD_mode": Param("choice", "vector", "reading of Deltad (docs/usv.md#disturbances-and-uncertainty, docs/usv.md#uncertain-damping)", choices=dyn.DELTAD_MODES),
-    }
+    settings_type = USVSettings  # smc_gym/envs/settings.py: every setting, its type, range and unit
+    schema = USVSettings.schema()
 
     def __init__(
         self,
@@ -199,7 +194,7 @@ class USVFormationParallelEnv(RenderedEnv, sp.EpisodeStep, ParallelEnv):
         sc = resolve_scenario(scenario, self.plant)
         self.scenario = sc
         where = f"{self.env_id} (scenario {sc.name!r})"
-        self.cfg = resolve_settings(self.schema, sc.settings, kwargs, where)
+        self.cfg = self.settings_type.resolve(sc.settings, kwargs, where)
         if not hasattr(sc, "n_followers"):
             raise ConfigError(
                 f"{where}: a USV scenario needs the formation (graph and offsets); build it with "
@@ -302,10 +297,10 @@ class USVFormationParallelEnv(RenderedEnv, sp.EpisodeStep, ParallelEnv):
         sc = self.scenario
         x0 = sc.initial_state.sample(rng)
         self._leader = sc.reference.sample(rng)
-        ds = self.cfg["disturbance_scale"]
+        ds = self.cfg.disturbance_scale
         if ds == "random":
             ds = float(rng.uniform(*DS_RANGE))
-        self._ep = USVEpisode(float(ds), dyn.deltad_mode_code(self.cfg["deltaD_mode"]))
+        self._ep = USVEpisode(float(ds), dyn.deltad_mode_code(self.cfg.deltaD_mode))
         self._f = self._deriv_fn(self._ep, SCALAR)
         if self.jit:
             from smc_gym.dynamics import usv_kernel  # imports numba: only when enabled

@@ -106,7 +106,7 @@ class USVFormationVectorEnv(BatchStep, VectorEnv):
         self._consts = self.task.constants(lambda v: np.full(N, v))
         self._offs_b = np.array(par._offsets, dtype=np.float64).T[:, :, None]  # E_iL as (3, n, 1)
         self._bounds = np.array(STATE_BOUNDS)[:, None, None]
-        self._dmode = dyn.deltad_mode_code(self.cfg["deltaD_mode"])
+        self._dmode = dyn.deltad_mode_code(self.cfg.deltaD_mode)
         self._ds = np.zeros(N)  # disturbance scale per env; the rhs closure reads it in place
         self._f = dyn.make_rhs(par._true, self._ds, self._dmode, ARRAY, ARRAY, memo=False)  # per-env times
         self._f_shared = dyn.make_rhs(par._true, self._ds, self._dmode, ARRAY, SCALAR, memo=True)  # one float time
@@ -126,7 +126,7 @@ class USVFormationVectorEnv(BatchStep, VectorEnv):
         """New episodes for envs ``idx`` from their own generators, in the single env's order
         of draws: initial state, leader, disturbance scale ("random"). Writes x (6, n, N)."""
         sc, n = self.scenario, self.n_followers
-        ds_cfg = self.cfg["disturbance_scale"]
+        ds_cfg = self.cfg.disturbance_scale
         for i in idx:
             rng = self._rngs[i]
             x0 = np.asarray(sc.initial_state.sample(rng), dtype=np.float64)
