@@ -19,7 +19,11 @@ Policies act on the PLAIN env's observation (``smc_gym/CartPole-v0``, ...):
   per follower (``agent="usv_1"`` on the PettingZoo env), and on the stacked single-agent view
   (``smc_gym/USVFormation-v0``, no ``agent``) it acts for each follower on its own slice of
   the observation, as the parameter-shared training did;
-* ``rl``: maps the observation to the physical action (``low + (a + 1)(high - low)/2``).
+* ``rl``: maps the observation to the physical action (``low + (a + 1)(high - low)/2``); a
+  policy trained with the run key ``action_repeat`` = k (``policy.json`` ``action_repeat``,
+  absent: 1) calls its actor every k control steps and holds its output in between, as the
+  training wrapper :class:`train.shaping.ActionRepeat` held it: ``act(obs)`` is still called at
+  every control step.
 
 Actions are deterministic (the mean of the Gaussian / the actor's output).
 
@@ -48,7 +52,7 @@ import numpy as np
 from agents.registry import seed_number, split_seed
 from agents.sb3_net import ACTIVATIONS, rebuild_policy  # noqa: F401 - ACTIVATIONS: the one table, re-exported
 from smc_gym.errors import ConfigError, UnknownPolicyError, check_keys
-from smc_gym.wrappers.residual import HeldResidual
+from smc_gym.wrappers.residual import HeldResidual, check_period
 
 TRAINED_DIR = Path(__file__).resolve().parent / "trained"
 KINDS = ("residual", "rl")
@@ -193,19 +197,37 @@ class ResidualPolicy:
 
 
 class RLPolicy:
-    """Shipped pure-RL agent: observation -> physical action; see the module docstring."""
+    """Shipped pure-RL agent: observation -> physical action; see the module docstring.
+
+    ``action_repeat`` (control steps per actor call, from ``policy.json``; 1 when absent, as
+    every folder exported before the key existed): counting the ``act`` calls ``k`` since
+    ``reset()``, the actor runs when ``k % action_repeat == 0`` and its action is held in
+    between (batched: one counter per env, ``reset(indices)`` restarts some). The QTR and
+    hover recipes use 10 (an agent decision every 10 ms at dt = 1 ms; train/hyperparams/
+    qtr_rl_repeat.smc.yml, docs/training.md#pure-rl-with-action-repeat)."""
 
     def __init__(self, env: Any, folder: str | Path, agent: Any = None) -> None:
         self.actor = load_actor(str(folder))
         box = _action_box(env, agent)
         self._low, self._high = np.asarray(box.low, np.float64), np.asarray(box.high, np.float64)
         self.num_envs = getattr(env, "num_envs", None)
+        self.action_repeat = check_period(self.actor.meta.get("action_repeat", 1), f"{Path(folder).name} action_repeat")
+        # the hold of the residual policies with a unit scale, no limits and a zero base: the
+        # held output is the actor's action itself (0.0 + a == a)
+        self._hold = HeldResidual(1.0, -np.inf, np.inf, self.action_repeat, self.num_envs) if self.action_repeat > 1 else None
 
     def reset(self, indices: Any = None) -> None:
-        """Stateless."""
+        """Restart the action-repeat counter(s) (stateless with ``action_repeat`` 1)."""
+        if self._hold is not None:
+            self._hold.reset(indices)
 
     def act(self, obs: np.ndarray) -> np.ndarray:
-        a = self.actor(np.asarray(obs, dtype=np.float64))
+        obs = np.asarray(obs, dtype=np.float64)
+        if self._hold is None:
+            a = self.actor(obs)
+        else:
+            zero = np.zeros(obs.shape[:-1] + (int(self.actor.meta["act_dim"]),))
+            a = self._hold.control(zero, lambda new: self.actor(obs if new is None else obs[new]))
         return self._low + (a + 1.0) * 0.5 * (self._high - self._low)
 
     def __call__(self, obs):

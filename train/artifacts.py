@@ -62,6 +62,8 @@ def sidecar(spec: dict[str, Any], cfg: dict[str, Any], algo: str, norm: dict[str
                  base_action_in_obs=bool(cfg.get("base_action_in_obs", True)))
     else:
         d["rescale_action"] = bool(cfg.get("rescale_action", True))
+        if int(cfg.get("action_repeat") or 1) > 1:  # the action is held that many control steps
+            d["agent_period"] = int(cfg["action_repeat"])
     if cfg.get("obs_indices") is not None:
         d["obs_indices"] = [int(i) for i in cfg["obs_indices"]]
     if norm is not None:

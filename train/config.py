@@ -22,7 +22,9 @@ without an entry in that file):
   ``train_scenarios``), ``max_wall_time_s`` (training ends, as done, past this wall time),
   ``warm_start`` (behaviour cloning of a scripted expert before PPO, :mod:`train.warmstart`),
   ``base_action_in_obs`` (residual runs: append the normalised base action to the agent's
-  observation, default true), ``train_seed_range``, ``select_by``. The file is optional (a
+  observation, default true), ``train_seed_range``, ``select_by``, ``action_repeat`` (pure RL:
+  the control steps each agent action is held for, :class:`train.shaping.ActionRepeat`; absent:
+  1, and no default entry, so the resolved configs of existing recipes are unchanged). The file is optional (a
   hyperparameter folder of zoo files alone works); a key of the other kind in either file is
   refused, naming the file it belongs in.
 
@@ -86,6 +88,7 @@ RUN_KEYS = frozenset(
         "warm_start",
         "base_action_in_obs",
         "select_by",
+        "action_repeat",
     }
 )
 # The run keys rl-baselines3-zoo reads itself (rl_zoo3/exp_manager.py pops them before building

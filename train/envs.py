@@ -16,11 +16,13 @@ from train.run_config import RunConfig
 from train.shaping import (
     AbsErrorPenalty,
     ActionPenalty,
+    ActionRepeat,
     ChatterPenalty,
     ObsSelect,
     ScenarioMixture,
     SeedRange,
     TerminationPenalty,
+    action_repeat_of,
 )
 
 # Default randomised training scenarios per plant (used when the config names none and they exist).
@@ -47,7 +49,13 @@ def default_train_scenarios(plant: str) -> list[str] | None:
 def make_single_env(spec: dict[str, Any], scenario: str | None, run: RunConfig | Mapping[str, Any],
                     training: bool) -> gym.Env:
     """One env of the run (no seed/monitor wrappers): the residual or plain id with its scenario
-    (``run``: a :class:`RunConfig`, or a mapping with the run keys)."""
+    (``run``: a :class:`RunConfig`, or a mapping with the run keys); pure RL with
+    ``action_repeat`` > 1 holds each agent action for that many control steps
+    (:class:`train.shaping.ActionRepeat`, innermost: the shaping terms see agent steps, as on a
+    residual id with its ``agent_period``). A residual id ignores the key here (its own
+    ``agent_period`` holds the action; the base SMC of a pure-RL run is evaluated that way);
+    a residual run that sets it is refused by :meth:`train.targets.SingleAgentTarget.make_env`."""
+    repeat = action_repeat_of(run) if spec["kind"] == "rl" else 1
     run = RunConfig.of(run)
     kw = dict(run.env_kwargs or {})
     if scenario is not None:
@@ -58,6 +66,8 @@ def make_single_env(spec: dict[str, Any], scenario: str | None, run: RunConfig |
         env = gym.make(spec["env_id"], **kw)
         if run.rescale_action and isinstance(env.action_space, gym.spaces.Box):
             env = gym.wrappers.RescaleAction(env, -1.0, 1.0)
+        if repeat > 1:
+            env = ActionRepeat(env, repeat)
     if training and float(run.chatter_coef or 0.0) > 0:
         env = ChatterPenalty(env, float(run.chatter_coef))
     if training and float(run.abs_error_coef or 0.0) > 0:

@@ -76,6 +76,8 @@ def export_policy(run_dir: str | Path, dest: str | Path, model_file: str = "mode
         desc["env_id"] = smc_gym.RESIDUAL_ENVS[spec["env_id"]][0] if spec["env_id"] in smc_gym.RESIDUAL_ENVS else spec["env_id"]
     else:
         desc["env_id"] = spec["env_id"]
+        if int(cfg.get("action_repeat") or 1) > 1:  # RLPolicy holds its actor's output that many act calls
+            desc["action_repeat"] = int(cfg["action_repeat"])
     if cfg.get("normalize"):
         in_ckpt = (zpath.parent / ck.ARRAYS).exists() and zpath.parent.parent.name == ck.CKPT_DIR
         vn_path = zpath.parent / ck.ARRAYS if in_ckpt else run_dir / vecnormalize_file(model_file)

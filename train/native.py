@@ -21,7 +21,8 @@ the dummy path. What the dummy path does per single env, this does for the batch
 * **shaping**: the chatter / absolute-error / action / termination terms of the run on the
   batch (:class:`BatchShaping`, the formulas of :mod:`train.shaping`), and the observation
   selection ``obs_indices``; pure RL acts through Gymnasium's vector ``RescaleAction`` to
-  [-1, 1] (``rescale_action``);
+  [-1, 1] (``rescale_action``); with ``action_repeat`` > 1 a member is a ``SyncVectorEnv`` of
+  single envs that each hold the agent's action (:class:`train.shaping.ActionRepeat`);
 * **episode statistics**: SB3's ``Monitor`` record (``info["episode"]``: shaped return,
   length, seconds) in the ended env's final info;
 * **USV formations** (``group`` > 1): each slot is one formation whose F followers are F SB3
@@ -49,6 +50,7 @@ from smc_gym.errors import ConfigError, SmcGymError
 from train.run_config import RunConfig
 from train.shaping import (
     abs_error_term,
+    action_repeat_of,
     action_term,
     agent_dt,
     chatter_high,
@@ -72,7 +74,10 @@ def member_vector_env(spec: dict[str, Any], scenario: str | None, run: RunConfig
     if spec["kind"] == "residual":
         kw.update(base=spec["base"], base_action_in_obs=bool(run.base_action_in_obs))
     es = gym.spec(spec["env_id"])
-    if es.vector_entry_point is not None:
+    # with an action repeat > 1 the members are single envs, each holding the agent's action
+    # (train.shaping.ActionRepeat): a DISABLED-mode vector env cannot stop the envs whose
+    # episode ended inside a block while the others go on
+    if es.vector_entry_point is not None and (spec["kind"] != "rl" or action_repeat_of(run) == 1):
         try:
             venv = gym.make_vec(spec["env_id"], num_envs=n, vectorization_mode="vector_entry_point",
                                 autoreset_mode=_DISABLED, **kw)
@@ -122,7 +127,9 @@ class BatchShaping:
 
     @classmethod
     def of(cls, run: RunConfig, proto: gym.Env, n: int) -> BatchShaping:
-        """The shaping of the single env ``proto``'s wrappers (:func:`train.envs.make_single_env`)."""
+        """The shaping of the single env ``proto``'s wrappers (:func:`train.envs.make_single_env`);
+        the action term's seconds per agent step from the ``agent_period`` anywhere along its
+        wrapper chain (:func:`train.shaping.agent_dt`)."""
         return cls(run, n, chatter_high(proto), agent_dt(proto), getattr(proto.unwrapped, "position_index", ()) or ())
 
     def reset(self, mask: np.ndarray, info: dict[str, Any]) -> None:

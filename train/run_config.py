@@ -46,6 +46,7 @@ class RunConfig:
     warm_start: dict[str, Any] | None = None
     base_action_in_obs: bool | None = True
     select_by: str | None = None
+    action_repeat: int | None = None  # absent/null: 1 (train.shaping.action_repeat_of)
 
     @classmethod
     def of(cls, run: RunConfig | Mapping[str, Any]) -> RunConfig:

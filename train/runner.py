@@ -176,6 +176,7 @@ def train(args: dict[str, Any], argv: list[str] | None = None) -> tuple[Path, in
         "started": _now(),
         "status": "running",
         "target_timesteps": int(cfg["n_timesteps"]),
+        "action_repeat": int(cfg.get("action_repeat") or 1),  # control steps per agent step (pure RL)
         "timesteps": 0,
         "wall_time_s": 0.0,
         "segments": [],

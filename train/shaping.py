@@ -1,6 +1,7 @@
 """Training-only env wrappers of ``smc-train``: the episode-seed range, the scenario mixture,
-the observation selection and the reward-shaping terms (chatter, absolute error, action,
-termination). Evaluation never wraps with the shaping terms (``training=False``).
+the observation selection, the action repeat of pure RL and the reward-shaping terms
+(chatter, absolute error, action, termination). Evaluation never wraps with the shaping terms
+(``training=False``); the action repeat is the agent's interface and wraps both.
 
 Each term's formula is a function here (``*_term``) that broadcasts over a leading batch
 axis; the wrappers apply them to one env, :class:`train.native.BatchShaping` to a batch (the
@@ -14,8 +15,8 @@ import numpy as np
 from smc_gym.errors import ConfigError
 
 # the wrappers (re-exported by train.runner with ``import *``)
-__all__ = ["AbsErrorPenalty", "ActionPenalty", "ChatterPenalty", "ObsSelect", "ScenarioMixture", "SeedRange",
-           "TerminationPenalty"]
+__all__ = ["AbsErrorPenalty", "ActionPenalty", "ActionRepeat", "ChatterPenalty", "ObsSelect", "ScenarioMixture",
+           "SeedRange", "TerminationPenalty"]
 
 
 def chatter_high(env: gym.Env) -> np.ndarray:
@@ -42,10 +43,42 @@ def abs_error_term(coef: float, e: np.ndarray, dt: np.ndarray | float, e_scale: 
     return coef * dt * np.sum(np.abs(e), axis=-1) / e_scale
 
 
+def agent_period(env: gym.Env) -> int:
+    """Control steps per agent step of ``env``: the ``agent_period`` attribute of the first
+    wrapper along its chain that has one (:class:`smc_gym.wrappers.ResidualSMC`,
+    :class:`ActionRepeat`; below the shaping wrappers, which do not forward attributes), else 1."""
+    try:
+        period = env.get_wrapper_attr("agent_period")
+    except AttributeError:
+        return 1
+    return int(period or 1)
+
+
 def agent_dt(env: gym.Env) -> float:
-    """The seconds the action penalty weighs an agent step with (``dt`` times the env's
-    ``agent_period`` attribute when the outermost wrapper has one, else 1)."""
-    return float(getattr(env.unwrapped, "dt", 1.0)) * int(getattr(env, "agent_period", 1) or 1)
+    """The seconds the action penalty weighs an agent step with: the plant's ``dt`` [s] times
+    :func:`agent_period` (e.g. 10 x 1 ms on the QTR and hover residual ids)."""
+    return float(getattr(env.unwrapped, "dt", 1.0)) * agent_period(env)
+
+
+def check_repeat(value: object, who: str = "action_repeat") -> int:
+    """``action_repeat`` (control steps per agent step) as an int >= 1, else a ConfigError."""
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or int(value) < 1:
+        raise ConfigError(f"{who} must be an integer >= 1 (control steps per agent step; 1: the agent acts every "
+                          f"control step), got {value!r}")
+    return int(value)
+
+
+def action_repeat_of(run: object, kind: str = "rl") -> int:
+    """The run key ``action_repeat`` of ``run`` (a :class:`train.run_config.RunConfig` or a
+    mapping; absent or null: 1). Only pure RL (``kind`` ``"rl"``) takes a repeat > 1: a
+    residual id holds its agent's action for its own ``agent_period``."""
+    get = getattr(run, "get", None)
+    value = get("action_repeat") if callable(get) else getattr(run, "action_repeat", None)
+    repeat = 1 if value is None else check_repeat(value)
+    if repeat > 1 and kind != "rl":
+        raise ConfigError(f"action_repeat={repeat}: pure RL on a plain id only; a residual or multi-agent run holds "
+                          "its agent's action for the residual id's agent_period (drop action_repeat)")
+    return repeat
 
 
 def action_term(a: np.ndarray) -> np.ndarray:
@@ -120,6 +153,34 @@ class ScenarioMixture(gym.Env):
     def close(self) -> None:
         for e in self.envs:
             e.close()
+
+
+class ActionRepeat(gym.Wrapper):
+    """Hold the agent's action for ``repeat`` control steps (the run key ``action_repeat``):
+    one agent step is up to ``repeat`` steps of the inner env with the same action, its
+    reward the sum (float) of theirs, its observation, ``terminated``, ``truncated`` and
+    ``info`` those of the last control step stepped; the block ends at the first control
+    step that terminates or truncates. ``info["control_steps"]``: the control steps of this
+    agent step. ``agent_period`` (= ``repeat``) is what :func:`agent_dt` and the evaluation
+    read, as for :class:`smc_gym.wrappers.ResidualSMC`, whose hold this is for pure RL (on the
+    1 kHz plants, repeat 10 makes a 5 s episode 500 agent decisions instead of 5000).
+    The shipped policy holds its actor's output the same way (:class:`agents.learned.RLPolicy`).
+    """
+
+    def __init__(self, env: gym.Env, repeat: int) -> None:
+        super().__init__(env)
+        self.repeat = self.agent_period = check_repeat(repeat)
+
+    def step(self, action):
+        total, n = 0.0, 0
+        while n < self.repeat:
+            obs, r, term, trunc, info = self.env.step(action)
+            total += float(r)
+            n += 1
+            if term or trunc:
+                break
+        info["control_steps"] = n
+        return obs, total, term, trunc, info
 
 
 class ChatterPenalty(gym.Wrapper):

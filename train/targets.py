@@ -170,7 +170,9 @@ class SingleAgentTarget:
 
     def make_env(self, spec: dict[str, Any], run: Any, scenario: str | None, training: bool):
         from train.envs import make_single_env
+        from train.shaping import action_repeat_of
 
+        action_repeat_of(run, spec.get("kind", self.kind))  # > 1 on a residual run: refused (train.validate builds this)
         return make_single_env(spec, scenario, run, training=training)
 
     def make_training_env(self, spec: dict[str, Any], run: Any, rank: int, seed: int):
@@ -214,7 +216,9 @@ class MultiAgentTarget:
 
     def make_env(self, spec: dict[str, Any], run: Any, scenario: str | None, training: bool):
         from train.multiagent import make_residual_parallel
+        from train.shaping import action_repeat_of
 
+        action_repeat_of(run, self.kind)  # > 1 refused: the formation's agent_period holds the action
         return make_residual_parallel(spec, run, scenario, training=training)
 
     def make_training_env(self, spec: dict[str, Any], run: Any, rank: int, seed: int):

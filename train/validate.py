@@ -171,6 +171,7 @@ RUN_CHECKS: dict[str, Callable[[str, Any, str], None]] = {
     "max_wall_time_s": number(0.0, optional=True),
     "warm_start": lambda k, v, w="": None,  # see _check_warm_start
     "select_by": _selectable,
+    "action_repeat": int_at_least(1, optional=True),
 }
 
 # warm_start: its keys (train.warmstart.DEFAULTS plus the expert's), with checks
