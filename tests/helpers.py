@@ -62,3 +62,21 @@ def cartpole_paper_ranking(out: Path, policy: str) -> dict:
         policies=[policy],
     ), progress=False)
     return {r["entry"]: r for r in res.envs["smc_gym/CartPole-v0"]["suites"]["paper"]["ranking"]}
+
+
+def usv_edge_scenario(name: str = "usv_edge_test"):
+    """A USV formation whose follower 1 starts 0.2-1 m south of the north state bound (1e5 m)
+    heading north at 3 m/s: each env leaves the bounds (divergence, then autoreset in a vector
+    env) after its own number of steps."""
+    import math
+
+    from smc_gym.scenarios.base import UniformState
+    from smc_gym.scenarios.usv import formation_scenario
+
+    x0 = [1e5 - 1.0, 3.0, 0.0, 3.0, 0.0, 0.0, -1.0, -5.0, math.pi, 0.0, 0.0, 0.0]
+    hi = list(x0)
+    hi[0] = 1e5 - 0.2
+    return formation_scenario(
+        name, ((0, 0, 0), (1, 0, 1), (1, 1, 0)), ((-48**0.5, 4.0, 0.0), (-48**0.5, -4.0, 0.0)),
+        UniformState(tuple(x0), tuple(hi)), duration=1.0, settings={"disturbance_scale": "random"},
+    )

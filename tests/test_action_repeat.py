@@ -168,9 +168,8 @@ def _episode(pol, n):
     pol.reset()
     out = []
     for _ in range(n):
-        u = pol.act(obs)
-        out.append(u)
-        obs, *_ = env.step(u)
+        out.append(pol.act(obs))
+        obs = env.step(out[-1])[0]
     return np.array(out)
 
 

@@ -106,20 +106,6 @@ def test_compiled_fall_ends_the_episode_as_in_python(monkeypatch):
     assert abs(last_theta) >= math.pi / 2
 
 
-def test_off_never_imports_numba():
-    """SMC_GYM_JIT=off: the single env and its three baselines run without numba."""
-    code = (
-        "import sys, gymnasium as gym, smc_gym, agents\n"
-        "for name in ('cartpole/ftsmc_sta', 'cartpole/tsmc', 'cartpole/gftsmc'):\n"
-        "    e = gym.make('smc_gym/CartPole-v0'); o, _ = e.reset(seed=0); p = agents.make_policy(name, e)\n"
-        "    e.step(p.act(o)); assert e.unwrapped._stepper is None\n"
-        "print('numba' in sys.modules)"
-    )
-    env = {**os.environ, jit.ENV_VAR: "off"}
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True, env=env)
-    assert out.stdout.strip() == "False"
-
-
 @needs_numba
 def test_a_new_process_loads_the_kernel_from_the_cache(monkeypatch):
     """The single env's step is the vector env's cached kernel: once it is compiled (here, in

@@ -129,21 +129,30 @@ def _steps(venv, n: int, seed: int = 5):
     return np.stack(obs), rows
 
 
+def _native_and_dummy(spec, run, n_envs: int, stepper, steps: int, num_envs: int | None = None):
+    """``stepper`` run on the native and the dummy vec env of the same run (seed 7); asserts
+    equal observations (and ``num_envs`` entries in both) and returns both runs' rows."""
+    a = runner.build_vec_env(spec, run, 7, n_envs, "native")
+    b = runner.build_vec_env(spec, run, 7, n_envs, "dummy")
+    try:
+        if num_envs is not None:
+            assert a.num_envs == b.num_envs == num_envs
+        oa, ra = stepper(a, steps)
+        ob, rb = stepper(b, steps)
+    finally:
+        a.close()
+        b.close()
+    np.testing.assert_array_equal(oa, ob)
+    return ra, rb
+
+
 @pytest.mark.parametrize("env_id", [RID, "smc_gym/CartPole-v0"])
 def test_one_scenario_batch_equals_dummy_vec_env(env_id):
     spec = runner.resolve_env(env_id, None)
     run = runner.RunConfig.of({"train_scenarios": ["cartpole_paper_case1_train"], "env_kwargs": {"duration": 0.4},
                                "chatter_coef": 0.05, "abs_error_coef": 1.0, "action_coef": 0.1,
                                "termination_penalty": 5.0, "train_seed_range": [10, 20], "obs_indices": [1, 2, 3]})
-    a = runner.build_vec_env(spec, run, 7, 3, "native")
-    b = runner.build_vec_env(spec, run, 7, 3, "dummy")
-    try:
-        oa, ra = _steps(a, 150)
-        ob, rb = _steps(b, 150)
-    finally:
-        a.close()
-        b.close()
-    np.testing.assert_array_equal(oa, ob)
+    ra, rb = _native_and_dummy(spec, run, 3, _steps, 150)
     assert sum(len(e) for _, _, e in ra) >= 6  # episodes ended and restarted in every env
     for (r1, d1, e1), (r2, d2, e2) in zip(ra, rb):
         np.testing.assert_allclose(r1, r2, rtol=1e-6, atol=1e-7)
@@ -197,16 +206,7 @@ def test_usv_shared_native_equals_supersuit_transitions(monkeypatch):
                                "chatter_coef": 0.01, "action_coef": 0.1})
     assert runner.choose_vec(spec, run, 2, "native") == "native"
     assert runner.choose_vec(spec, run, runner.NATIVE_MIN_ENVS_PER_MEMBER, None) == "native"
-    a = runner.build_vec_env(spec, run, 7, 2, "native")
-    b = runner.build_vec_env(spec, run, 7, 2, "dummy")
-    try:
-        assert a.num_envs == b.num_envs == 2 * 2  # 2 formations x 2 followers
-        oa, ra = _follower_steps(a, 70)
-        ob, rb = _follower_steps(b, 70)
-    finally:
-        a.close()
-        b.close()
-    np.testing.assert_array_equal(oa, ob)
+    ra, rb = _native_and_dummy(spec, run, 2, _follower_steps, 70, num_envs=2 * 2)  # 2 formations x 2 followers
     assert sum(len(e) for _, _, e in ra) == 8  # each of the 4 entries ended twice (30-step episodes)
     for (r1, d1, e1), (r2, d2, e2) in zip(ra, rb):
         np.testing.assert_array_equal(r1, r2)

@@ -85,11 +85,8 @@ def test_sigterm_saves_checkpoint_exits_and_resumes(tmp_path):
 
 @pytest.mark.slow
 def test_sigkill_after_periodic_checkpoint_loses_only_recent_steps(tmp_path, request):
-    if "slow" not in (request.config.getoption("-m") or ""):
-        pytest.skip("superseded in CI by tests/test_resume_exact.py::test_ppo_sigkill_after_checkpoint_then_resume_"
+    PPO = _slow_only(request, "PPO", "superseded in CI by tests/test_resume_exact.py::test_ppo_sigkill_after_checkpoint_then_resume_"
                     "is_bit_identical (a real SIGKILL, weights equal); run with -m slow")
-    from stable_baselines3 import PPO
-
     out = tmp_path / "run"
     proc = _start(out)
     d = _wait_for_checkpoint(out, proc)
@@ -107,11 +104,8 @@ def test_sigkill_after_periodic_checkpoint_loses_only_recent_steps(tmp_path, req
 
 @pytest.mark.slow
 def test_sac_checkpoint_holds_replay_buffer_and_resumes(tmp_path, request):
-    if "slow" not in (request.config.getoption("-m") or ""):
-        pytest.skip("superseded in CI by tests/test_resume_exact.py's SAC kill-and-resume (weights equal) and "
+    SAC = _slow_only(request, "SAC", "superseded in CI by tests/test_resume_exact.py's SAC kill-and-resume (weights equal) and "
                     "tests/test_train_security.py's replay-buffer files; run with -m slow")
-    from stable_baselines3 import SAC
-
     out = tmp_path / "run"
     total = 1200
     proc = _start(out, total=total, algo="sac", extra=("--set", "learning_starts=100", "--set", "batch_size=64"))
@@ -173,3 +167,12 @@ def test_rng_state_roundtrip():
     json.dumps(s)  # JSON-able
     ck.set_rng_state(s)
     assert (random.random(), np.random.rand(), torch.rand(1).item()) == a
+
+
+def _slow_only(request, algo: str, why: str):
+    """Skip (saying ``why``) unless the run selected ``-m slow``; else SB3's class ``algo``."""
+    if "slow" not in (request.config.getoption("-m") or ""):
+        pytest.skip(why)
+    import stable_baselines3
+
+    return getattr(stable_baselines3, algo)

@@ -13,6 +13,7 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
+from helpers import usv_edge_scenario
 
 import agents
 import smc_gym  # noqa: F401 - registers the ids
@@ -21,8 +22,6 @@ from smc_gym.backend import ARRAY, SCALAR
 from smc_gym.dynamics import usv as dyn
 from smc_gym.dynamics.integrators import rk4
 from smc_gym.envs.usv_task import measured_accel
-from smc_gym.scenarios.base import UniformState
-from smc_gym.scenarios.usv import formation_scenario
 
 pytestmark = pytest.mark.skipif(not jit.available(), reason='numba not installed (pip install "smc-gym[fast]")')
 
@@ -78,16 +77,6 @@ def test_batch_stepper_propagates_non_finite_values_without_raising():
 
 
 # ------------------------------------------------------------------------- whole env runs
-def _edge_scenario():
-    """Follower 1 starts 0.2-1 m south of the north state bound (1e5 m) heading north at 3 m/s:
-    each env leaves the bounds after its own number of steps (divergence, then autoreset)."""
-    x0 = [1e5 - 1.0, 3.0, 0.0, 3.0, 0.0, 0.0, -1.0, -5.0, math.pi, 0.0, 0.0, 0.0]
-    hi = list(x0)
-    hi[0] = 1e5 - 0.2
-    return formation_scenario(
-        "usv_edge_batched", ((0, 0, 0), (1, 0, 1), (1, 1, 0)), ((-48**0.5, 4.0, 0.0), (-48**0.5, -4.0, 0.0)),
-        UniformState(tuple(x0), tuple(hi)), duration=1.0, settings={"disturbance_scale": "random"},
-    )
 
 
 def _run_vector(monkeypatch, compiled: bool, policy: str, steps: int, **kw):
@@ -119,7 +108,7 @@ def _run_vector(monkeypatch, compiled: bool, policy: str, steps: int, **kw):
         ("usv/asontsmc", dict(scenario="usv_paper_ex1", duration=0.25, disturbance_scale="random",
                               deltaD_mode="diag-matrix")),
         ("usv/nftsmc39", dict(scenario="usv_triangle3", duration=0.2, substeps=4, dt=0.02)),
-        ("usv/asofntsmc", dict(scenario=_edge_scenario(), duration=1.0)),
+        ("usv/asofntsmc", dict(scenario=usv_edge_scenario("usv_edge_batched"), duration=1.0)),
     ],
     ids=["asofntsmc-train", "asontsmc-paper-diag", "nftsmc39-triangle3", "edge-divergence"],
 )
@@ -135,7 +124,7 @@ def test_vector_env_compiled_equals_numpy(monkeypatch, policy, kw):
 def test_edge_run_diverges_in_the_compiled_path(monkeypatch):
     """The edge scenario's envs leave the state bounds: the compiled path reports it as the numpy one."""
     monkeypatch.setenv(jit.ENV_VAR, "on")
-    venv = gym.make_vec(ID, num_envs=3, vectorization_mode="vector_entry_point", scenario=_edge_scenario())
+    venv = gym.make_vec(ID, num_envs=3, vectorization_mode="vector_entry_point", scenario=usv_edge_scenario("usv_edge_batched"))
     venv.reset(seed=1)
     a = np.zeros((3, venv.single_action_space.shape[0]))
     reasons = set()

@@ -1,20 +1,18 @@
 """The USV formation's native vector env equals N single envs; batched baselines equal N single ones."""
 
-import math
 
 import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode
 from gymnasium.vector.utils import batch_space
+from helpers import usv_edge_scenario
 
 import agents
 import smc_gym  # noqa: F401
 from smc_gym.envs.usv_vector import USVFormationVectorEnv
 from smc_gym.errors import InvalidActionError
 from smc_gym.rollout import run_batched
-from smc_gym.scenarios.base import UniformState
-from smc_gym.scenarios.usv import formation_scenario
 
 ID = "smc_gym/USVFormation-v0"
 TOL = dict(rtol=1e-12, atol=1e-12)
@@ -24,18 +22,6 @@ INFO_KEYS = ("t", "state", "reference", "formation_error", "control", "disturban
 
 def _vec(n, **kw):
     return gym.make_vec(ID, num_envs=n, vectorization_mode="vector_entry_point", **kw)
-
-
-def _edge_scenario():
-    """Follower 1 starts 0.2-1 m south of the north state bound (1e5 m) heading north at
-    3 m/s: each env leaves the bounds (divergence) after its own number of steps."""
-    x0 = [1e5 - 1.0, 3.0, 0.0, 3.0, 0.0, 0.0, -1.0, -5.0, math.pi, 0.0, 0.0, 0.0]
-    hi = list(x0)
-    hi[0] = 1e5 - 0.2
-    return formation_scenario(
-        "usv_edge_test", ((0, 0, 0), (1, 0, 1), (1, 1, 0)), ((-48**0.5, 4.0, 0.0), (-48**0.5, -4.0, 0.0)),
-        UniformState(tuple(x0), tuple(hi)), duration=1.0, settings={"disturbance_scale": "random"},
-    )
 
 
 def _run_vector(venv, actions, seed):
@@ -118,7 +104,7 @@ def test_vector_equals_single_envs_with_autoreset(kw):
 
 
 def test_divergence_ends_only_that_env_and_matches_single_envs():
-    kw = dict(scenario=_edge_scenario())
+    kw = dict(scenario=usv_edge_scenario())
     N, steps = 3, 60
     actions = np.zeros((steps, N, 6))
     actions[:, :, 0] = 2500.0  # full surge: north, out of the bounds
@@ -286,7 +272,7 @@ def _equal(a, b, path=""):
 
 
 def test_spaces_metadata_and_infos_match_gymnasium_sync_vector_env():
-    N, kw = 3, dict(scenario=_edge_scenario())
+    N, kw = 3, dict(scenario=usv_edge_scenario())
     venv, sync = _vec(N, **kw), gym.make_vec(ID, num_envs=N, vectorization_mode="sync", **kw)
     assert isinstance(venv.unwrapped, USVFormationVectorEnv)
     single = gym.make(ID, **kw)

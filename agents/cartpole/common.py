@@ -27,6 +27,12 @@ class CartPolePolicy(ComponentPolicy):
             cp.g0(th, p, xp),
         )
 
+    def terminal_errors(self, o, xp):
+        """:meth:`errors` and the :func:`terminal_terms` of the gains: ``(e, ed, rdd, f0, g0,
+        r, term, dterm)``, the start of both terminal-surface laws (TSMC, GFTSMC)."""
+        e, ed, rdd, f0, g0 = self.errors(o, xp)
+        return (e, ed, rdd, f0, g0, *terminal_terms(e, ed, self.gains, xp))
+
 
 def terminal_terms(e, ed, g, xp):
     """The terminal sliding-surface terms TSMC and GFTSMC share, with r = q/p (gains ``g``:

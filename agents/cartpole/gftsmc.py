@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from agents.cartpole.common import CartPolePolicy, terminal_terms
+from agents.cartpole.common import CartPolePolicy
 from smc_gym.backend import sig
 
 
@@ -33,8 +33,7 @@ class GFTSMC(CartPolePolicy):
 
     def law(self, o, s, xp):
         g = self.gains
-        e, ed, rdd, f0, g0 = self.errors(o, xp)
-        r, term, dterm = terminal_terms(e, ed, g, xp)
+        e, ed, rdd, f0, g0, r, term, dterm = self.terminal_errors(o, xp)
         sv = ed + g.alpha * e + term
         nu = (
             f0 - rdd + g.alpha * ed + dterm

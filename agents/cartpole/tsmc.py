@@ -13,7 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from agents.cartpole.common import CartPolePolicy, terminal_terms
+from agents.cartpole.common import CartPolePolicy
 
 
 @dataclass(frozen=True)
@@ -31,9 +31,7 @@ class TSMC(CartPolePolicy):
     gains_cls = TSMCGains
 
     def law(self, o, s, xp):
-        g = self.gains
-        e, ed, rdd, f0, g0 = self.errors(o, xp)
-        _, term, dterm = terminal_terms(e, ed, g, xp)
+        e, ed, rdd, f0, g0, _, term, dterm = self.terminal_errors(o, xp)
         sv = ed + term
-        nu = f0 - rdd + dterm + (g.l_d + g.gamma) * xp.sign(sv)
+        nu = f0 - rdd + dterm + (self.gains.l_d + self.gains.gamma) * xp.sign(sv)
         return [-nu / g0], s
