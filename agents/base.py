@@ -150,7 +150,9 @@ class ComponentPolicy:
     def act(self, obs: np.ndarray) -> np.ndarray:
         kernel = self._kernel if self._kernel is not _PENDING else self.compiled()
         if kernel is not None:
-            u, self.state = kernel(obs, self.state)  # the compiled law, same floats
+            # the compiled law, same floats; it advances its own state array in place (a snapshot
+            # of self.state needs a copy), and copies any other (a reset's list, an assigned one)
+            u, self.state = kernel(obs, self.state)
             return u
         if self.num_envs is None:
             u, self.state = self.law(np.asarray(obs, dtype=np.float64).tolist(), self.state, SCALAR)

@@ -5,7 +5,7 @@ calls :func:`make_act` for a policy that drives one env and :func:`make_batch_ac
 drives a batch (through :meth:`~agents.base.ComponentPolicy.batch_kernel`), the two generic
 compile hooks, which receive the law function the policy's class declares. Kernels exist only
 where they pay, declared on the class that owns the law (ASOFNTSMC/ASONTSMC, HoverSTWPolicy for
-MSTW/STW, the QTR schemes LFNTSMESO/FNTSMESO), with three pieces:
+MSTW/STW, the QTR schemes LFNTSMESO/FNTSMESO), with these pieces:
 
 * ``kernel_law``: a module-level pure function ``law(o, st, gains, model, *rest, xp) ->
   (u, st')`` over components, which its Python ``law`` method also calls (the one copy of
@@ -17,7 +17,14 @@ MSTW/STW, the QTR schemes LFNTSMESO/FNTSMESO), with three pieces:
   controller module, and a base that owns no law, :class:`~agents.base.ComponentPolicy` or
   :class:`~agents.usv.common.USVPolicy`, never imports a kernel module);
 * ``kernel_args()``: ``(gains, model, rest)``, the gains and the nominal model as
-  namedtuples (:func:`as_tuple`; numba reads no dataclass) and the other arguments.
+  namedtuples (:func:`as_tuple`; numba reads no dataclass) and the other arguments;
+* optionally ``kernel_pack(gains, model, rest)``: the same numbers in one float array and the
+  plant's driver that reads them back (:func:`make_act`; the QTR and hover plants' kernel
+  modules), since numba reads one array argument faster than tuples of floats.
+
+On one env the compiled law writes the control into a new array and the next states into
+the policy's own state array, in place (:func:`make_act`, :func:`store`): per step the Python
+around the compiled call is one ``np.empty`` and the call.
 
 :func:`smc_gym.jit.float_backend` is passed as ``xp``. Same floats as the Python law (tests
 in ``tests/test_jit.py``; on a batch, row i gets the single-env law's floats, and the numpy
@@ -28,6 +35,7 @@ This module imports nothing of agents (``tests/test_import_layers.py``).
 from __future__ import annotations
 
 import dataclasses
+import functools
 
 import numpy as np
 
@@ -36,20 +44,43 @@ from smc_gym import jit
 LAW = XP = GAINS = MODEL = None  # bound per law in the compiled copies of _act and _act_batch (_compiled)
 
 
-def _act(o, st, gains, model, rest):
-    """(u, next states) as float arrays: ``LAW(o, st, GAINS(*gains), MODEL(*model), *rest, XP)``.
+def _act(o, st, U, gains, model, rest):
+    """``LAW(o, st, GAINS(*gains), MODEL(*model), *rest, XP)`` written into float arrays
+    (:func:`store`); returns ``len(u)``.
 
     The namedtuples are rebuilt here from plain tuples: numba types a plain tuple argument in
     C but a namedtuple in Python, which costs microseconds per call.
     """
     u, s = LAW(o, st, GAINS(*gains), MODEL(*model), *rest, XP)
-    U = np.empty(len(u))
+    return store(u, s, U, st)
+
+
+def store(u, s, U, st):
+    """The tail of a single-env driver (:func:`_act`, a plant's packed driver): the control
+    ``u`` into ``U`` and the next states ``s`` into ``st`` (in place); returns ``len(u)``.
+
+    Nothing is written when ``U`` has another length than the control (the caller sizes it
+    at its first call from the returned length). Writing into the caller's arrays spares
+    boxing two new arrays per call (~1 us). Compiled inline into its caller
+    (:func:`_compiled` binds it as ``store``).
+    """
+    if len(u) != U.shape[0]:
+        return len(u)
+    if len(s) != st.shape[0]:
+        raise ValueError("agents.compiled: the law returned a next state of another length than its state")
     for c in range(len(u)):
         U[c] = u[c]
-    S = np.empty(len(s))
     for k in range(len(s)):
-        S[k] = s[k]
-    return U, S
+        st[k] = s[k]
+    return len(u)
+
+
+@functools.cache
+def _inline_store():
+    """:func:`store` for numba, inlined into each caller at compile time (no kernel of its own)."""
+    import numba
+
+    return numba.njit(inline="always")(store)
 
 
 def _act_batch(O, S, gains, model, rest):
@@ -75,10 +106,11 @@ _KERNELS: dict = {}
 _LAWS: dict = {}
 
 
-def _compiled(driver, prefix: str, law, env: dict, gains_cls, model_cls):
-    """``driver`` (:func:`_act` or :func:`_act_batch`) compiled for one law function and its two
-    namedtuple classes, with ``env`` (once per process; the law's compiled copy is shared by
-    both drivers).
+def _compiled(driver, prefix: str, law, env: dict, gains_cls, model_cls, bind: dict | None = None):
+    """``driver`` (:func:`_act`, :func:`_act_batch`, or a plant's packed driver) compiled for one
+    law function and its two namedtuple classes, with ``env`` (once per process; the law's
+    compiled copy is shared by all drivers); ``bind``: more globals of the driver, fixed by
+    the law and its classes (e.g. the lengths of a packing).
 
     numba caches a kernel on disk by its function's name and argument types, so each law
     gets its own copy of the driver named after the law and the classes (two laws with
@@ -91,14 +123,16 @@ def _compiled(driver, prefix: str, law, env: dict, gains_cls, model_cls):
         if law_c is None:
             law_c = _LAWS[key] = jit.compiled_copies([law], env)[law.__name__]
         name = f"{prefix}_{law.__module__.replace('.', '_')}_{law.__name__}_{gains_cls.__name__}_{model_cls.__name__}"
-        bound = {"LAW": law_c, "XP": jit.float_backend(), "GAINS": gains_cls, "MODEL": model_cls}
+        bound = {"LAW": law_c, "XP": jit.float_backend(), "GAINS": gains_cls, "MODEL": model_cls,
+                 "store": _inline_store(), **(bind or {})}
         kernel = _KERNELS[(driver, *key)] = jit.njit(jit.renamed(driver, name, bound))
     return kernel
 
 
 def compiled_act(law, env: dict, gains_cls, model_cls):
-    """``act(o, st, gains, model, rest) -> (u, st')`` for one law function and its two
-    namedtuple classes, compiled with ``env`` (once per process, see :func:`_compiled`)."""
+    """``act(o, st, U, gains, model, rest) -> len(u)`` (:func:`_act`: the control written into
+    ``U``, the next states into ``st``) for one law function and its two namedtuple classes,
+    compiled with ``env`` (once per process, see :func:`_compiled`)."""
     return _compiled(_act, "act", law, env, gains_cls, model_cls)
 
 
@@ -122,15 +156,44 @@ def dataclass_fields(cls, *more: str) -> list[str]:
 
 
 def make_act(policy):
-    """``act(obs, state) -> (u, state')`` running ``policy.kernel_law`` compiled (one env)."""
+    """``act(obs, state) -> (u, state')`` running ``policy.kernel_law`` compiled (one env).
+
+    ``u`` is a new float array per call. ``state'`` is a float array this function made: the
+    next call given it back updates it in place (the policy's own ``state``: no copy per
+    step; copy it to keep a snapshot), while any other ``state`` (a list after ``reset``, a
+    caller's array) is copied first and never written.
+
+    The gains, model and other arguments go in as plain tuples (:func:`_act`), or, if the
+    policy's ``kernel_pack(gains, model, rest)`` gives ``(driver, P, bind)``, as one float
+    array ``P`` that its plant's ``driver(o, st, U, P)`` (:func:`_act` with the arguments
+    read from ``P``, compiled by :func:`_compiled` with ``bind``) turns back into them: numba
+    reads an array argument in ~0.05 us, a tuple of n floats in ~0.02 n us.
+    """
     gains, model, rest = policy.kernel_args()
-    law = compiled_act(type(policy).kernel_law, policy.kernel_env(), type(gains), type(model))
-    gains, model, rest = tuple(gains), tuple(model), tuple(rest)
+    law_fn, env = type(policy).kernel_law, policy.kernel_env()
+    law = compiled_act(law_fn, env, type(gains), type(model))
+    pack = getattr(policy, "kernel_pack", None)
+    pack = pack(gains, model, rest) if pack is not None else None
+    if pack is None:
+        args = (tuple(gains), tuple(model), tuple(rest))
+    else:
+        driver, P, bind = pack
+        law = _compiled(driver, "packed", law_fn, env, type(gains), type(model), bind)
+        args = (np.ascontiguousarray(P, dtype=np.float64),)
+    empty, asc, f64 = np.empty, np.ascontiguousarray, np.float64
+    mine = [None, 0]  # the state array made here last, the control's length (0: not known yet)
 
     def act(obs, state):
-        o = np.ascontiguousarray(obs, dtype=np.float64)
-        st = state if type(state) is np.ndarray else np.array(state, dtype=np.float64)
-        return law(o, st, gains, model, rest)
+        o = asc(obs, dtype=f64)
+        if state is not mine[0]:
+            state = mine[0] = np.array(state, dtype=f64)
+        u = empty(mine[1])
+        n = law(o, state, u, *args)
+        if n != mine[1]:  # the first call: nothing written, the control's length learnt
+            mine[1] = n
+            u = empty(n)
+            law(o, state, u, *args)
+        return u, state
 
     return act
 

@@ -90,9 +90,11 @@ def test_cache_folder_follows_every_compiled_source(tmp_path, monkeypatch):
 
 
 def test_import_does_not_import_numba():
+    """Importing the packages and making an env loads no numba (the compiled steppers load it at
+    the first reset, when the jit is on)."""
     code = (
         "import sys, gymnasium as gym, smc_gym, agents; "
-        "e = gym.make('smc_gym/QTRAttitude-v0'); e.reset(seed=0); e.step(e.action_space.sample()); "
+        "e = gym.make('smc_gym/QTRAttitude-v0'); "
         "print('numba' in sys.modules)"
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
@@ -103,7 +105,8 @@ def test_off_never_imports_numba():
     """SMC_GYM_JIT=off: the envs with kernels and their baselines run without numba."""
     code = (
         "import sys, gymnasium as gym, smc_gym, agents\n"
-        "for env_id, name in [('smc_gym/QuanserHover3DOF-v0', 'hover/mstw'), ('smc_gym/USVFormation-v0', 'usv/asofntsmc')]:\n"
+        "for env_id, name in [('smc_gym/QuanserHover3DOF-v0', 'hover/mstw'), ('smc_gym/USVFormation-v0', 'usv/asofntsmc'),\n"
+        "                     ('smc_gym/QTRAttitude-v0', 'qtr/lfntsm_eso'), ('smc_gym/CartPole-v0', 'cartpole/ftsmc_sta')]:\n"
         "    e = gym.make(env_id); o, _ = e.reset(seed=0); p = agents.make_policy(name, e); e.step(p.act(o))\n"
         "v = gym.make_vec('smc_gym/QuanserHover3DOF-v0', num_envs=2, vectorization_mode='vector_entry_point')\n"
         "o, _ = v.reset(seed=0); v.step(agents.make_policy('hover/mstw', v).act(o))\n"
@@ -287,7 +290,8 @@ def test_a_second_process_compiles_nothing():
     compiled closure called from Python would, see integrators.make_rk4_array)."""
     code = (
         "import gymnasium as gym, smc_gym, agents\n"
-        "for env_id, name in [('smc_gym/QuanserHover3DOF-v0', 'hover/mstw'), ('smc_gym/USVFormation-v0', 'usv/asofntsmc')]:\n"
+        "for env_id, name in [('smc_gym/QuanserHover3DOF-v0', 'hover/mstw'), ('smc_gym/USVFormation-v0', 'usv/asofntsmc'),\n"
+        "                     ('smc_gym/QTRAttitude-v0', 'qtr/lfntsm_eso'), ('smc_gym/CartPole-v0', 'cartpole/ftsmc_sta')]:\n"
         "    e = gym.make(env_id); o, _ = e.reset(seed=0); p = agents.make_policy(name, e); e.step(p.act(o))\n"
         "v = gym.make_vec('smc_gym/QuanserHover3DOF-v0', num_envs=2, vectorization_mode='vector_entry_point')\n"
         "o, _ = v.reset(seed=0); v.step(agents.make_policy('hover/mstw', v).act(o))\n"
@@ -299,3 +303,52 @@ def test_a_second_process_compiles_nothing():
     log = out.stdout + out.stderr
     assert "data loaded" in log
     assert "data saved" not in log, [line for line in log.splitlines() if "data saved" in line]
+
+
+@needs_numba
+@pytest.mark.parametrize(
+    "env_id, name, kwargs, gains",
+    [
+        ("smc_gym/QTRAttitude-v0", "qtr/lfntsm_eso", {}, {}),
+        ("smc_gym/QTRAttitude-v0", "qtr/lfntsm_eso", {}, {"variant": "paper_literal"}),  # reach_factor "lambda"
+        ("smc_gym/QTRAttitude-v0", "qtr/fntsm_eso", {}, {}),
+        ("smc_gym/QuanserHover3DOF-v0", "hover/mstw", {}, {"sigma1": 0.7}),
+        ("smc_gym/QuanserHover3DOF-v0", "hover/stw", {"action_mode": "voltage"}, {}),
+    ],
+)
+def test_packed_single_env_law_equals_python_law(monkeypatch, env_id, name, kwargs, gains):
+    """The QTR and hover laws compiled on one env, their numbers packed in one float array
+    (agents.qtr.kernel / agents.hover.kernel ``pack``), return the Python law's floats on
+    random observations and states (zeros included), and make_act's state rules hold: a
+    caller's state is never written, the policy's own state array is updated in place, every
+    control is a new array."""
+    from smc_gym.backend import SCALAR
+
+    monkeypatch.setenv(jit.ENV_VAR, "on")
+    env = gym.make(env_id, **kwargs)
+    env.reset(seed=0)
+    pol = agents.make_policy(name, env, **gains)
+    act = pol.compiled()
+    assert act is not None
+    g, m, rest = pol.kernel_args()
+    assert pol.kernel_pack(g, m, rest) is not None  # the packed path, not the tuple one
+    rng = np.random.default_rng(4)
+    n_obs, n_st = env.observation_space.shape[0], len(pol.initial_state())
+    for k in range(300):
+        o = rng.normal(scale=0.5, size=n_obs)
+        st = rng.normal(scale=2.0, size=n_st)
+        if k % 5 == 0:
+            o[rng.integers(0, n_obs, size=4)] = 0.0
+            st[rng.integers(0, n_st, size=2)] = 0.0
+        kept = st.copy()
+        u_py, s_py = pol.law(o.tolist(), st.tolist(), SCALAR)
+        u_c, s_c = act(o, st)
+        np.testing.assert_array_equal(st, kept)  # the caller's array is not written
+        assert s_c is not st and u_c.shape == (len(u_py),)
+        np.testing.assert_array_equal(u_c, np.array(u_py))
+        np.testing.assert_array_equal(s_c, np.array(s_py))
+        u2, s2 = act(o, s_c)  # given back: the same array, advanced in place
+        want_u, want_s = pol.law(o.tolist(), list(s_py), SCALAR)
+        assert s2 is s_c and u2 is not u_c
+        np.testing.assert_array_equal(u2, np.array(want_u))
+        np.testing.assert_array_equal(s2, np.array(want_s))

@@ -81,6 +81,7 @@ class HoverSTWPolicy(ComponentPolicy):
         if shape not in ((3,), (4,)):
             raise ConfigError(f"{self.name}: expected a torque (3,) or voltage (4,) action space, got {shape}")
         self.voltage_out = shape == (4,)
+        self._law_args = (self.dt, *self.exponents(), self.voltage_out)  # law's (dt, sigma1, sigma2, voltage_out)
         for name in ("k1", "k2", "lam"):
             v = getattr(gains, name)
             if len(v) != 3 or any(not (float(a) > 0.0) for a in v):
@@ -93,7 +94,7 @@ class HoverSTWPolicy(ComponentPolicy):
         return [0.0, 0.0, 0.0]  # I (roll, pitch, yaw), rad/s^2 per unit gain
 
     def law(self, o, s, xp):
-        return stw_law(o, s, self.gains, self.nominal, self.dt, *self.exponents(), self.voltage_out, xp)
+        return stw_law(o, s, self.gains, self.nominal, *self._law_args, xp)
 
     # kernel_law's arguments: stw_law(o, s, gains, nominal, dt, sigma1, sigma2, voltage_out, xp).
     # The plant's kernel builder is imported on first use (importing agents.hover stays light); it
@@ -107,3 +108,8 @@ class HoverSTWPolicy(ComponentPolicy):
         from agents.hover import kernel
 
         return kernel.args(self, GainsTuple)
+
+    def kernel_pack(self, gains, nominal, rest) -> tuple:
+        from agents.hover import kernel
+
+        return kernel.pack(gains, nominal, rest)  # kernel_args' values in one float array

@@ -138,6 +138,9 @@ which imports :mod:`agents.qtr.kernel` (only the owner of a law imports it). The
     def kernel_args(self) -> tuple:
         return self.kernel_module().args(self._c, self.model, self._h, self._ek)
 
+    def kernel_pack(self, c, model, rest) -> tuple:
+        return self.kernel_module().pack(c, model, rest)  # kernel_args' values in one float array
+
     # ------------------------------------------------------------- read-outs for logging
     @property
     def sigma_hat(self) -> list:
