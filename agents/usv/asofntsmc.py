@@ -170,3 +170,8 @@ class ASOFNTSMC(USVPolicy):
         from agents.usv import kernel
 
         return kernel.args(self, GainsTuple)
+
+    def stacked_kernel(self):
+        from agents.usv import kernel
+
+        return kernel.stacked_act(self)

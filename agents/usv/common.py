@@ -18,6 +18,7 @@ from typing import Any
 import numpy as np
 
 from agents.base import ComponentPolicy, env_facts
+from smc_gym import jit
 from smc_gym.backend import ARRAY, SCALAR
 from smc_gym.envs.usv_task import OWN, SLOT  # the observation layout, defined once by the env
 from smc_gym.errors import check_keys
@@ -72,6 +73,20 @@ class USVPolicy(ComponentPolicy):
     """
 
     gains_cls: type = object
+    # (StackedPolicy, row) while a stacked compiled call holds this follower's states (its row)
+    _stack: tuple | None = None
+
+    @property
+    def state(self):
+        """The internal states: a list of floats, or the stacked call's row of one array."""
+        s = self._stack
+        return self._state if s is None else s[0]._S[s[1]]
+
+    @state.setter
+    def state(self, value) -> None:
+        if self._stack is not None:  # replaced from outside (reset, own act): every row leaves the stack
+            self._stack[0]._release()
+        self._state = value
 
     @classmethod
     def build(cls, env: Any, agent: str | None = None, **kwargs: Any):
@@ -120,9 +135,29 @@ class USVPolicy(ComponentPolicy):
 
     generalized_errors = staticmethod(generalized_errors)
 
+    def stacked_kernel(self):
+        """The compiled law of all followers of one env in one call, ``(obs (n n_obs,), S (n,
+        n_state)) -> (u (n 3,), S')``, with this policy's gains and model, or None (this base
+        owns no law; a class with a ``kernel_law`` builds it from :mod:`agents.usv.kernel`)."""
+        return None
+
+
+_PENDING = object()  # StackedPolicy._kernel before act() has looked
+
 
 class StackedPolicy:
-    """One controller per follower on the single-agent view's concatenated observation."""
+    """One controller per follower on the single-agent view's concatenated observation.
+
+    On one env with numba installed (:func:`smc_gym.jit.enabled`) and followers of one class
+    that owns a compiled law with the same gains, the followers' laws run in one compiled call
+    (:meth:`USVPolicy.stacked_kernel`), in follower order: the same floats as one call each. The
+    followers' ``state`` are then read as the rows of that call's one state array; a follower's
+    state replaced from outside (its ``reset``, its own ``act``) hands every follower its row
+    back, and the next step stacks them again.
+    """
+
+    _kernel = _PENDING  # _stacked() replaces it per instance
+    _S = None  # (n, n_state): the followers' states while the compiled call holds them
 
     def __init__(self, env: Any, policies: list) -> None:
         self.policies = policies
@@ -131,18 +166,56 @@ class StackedPolicy:
         self.name = policies[0].name
         self.dt = policies[0].dt
         self.nominal = policies[0].nominal
+        self._shape = (self.n_obs * len(policies),)
 
     def reset(self, indices: Any = None) -> None:
         for p in self.policies:
             p.reset(indices)
 
+    def _stacked(self):
+        """The compiled call of all followers, or None (see the class docstring)."""
+        self._kernel = None
+        first = self.policies[0]
+        if self.num_envs is None and first.kernel_law is not None and jit.enabled():
+            same = all(type(p) is type(first) and p.gains == first.gains for p in self.policies)
+            if same and all(p.kernel_args() == first.kernel_args() for p in self.policies[1:]):
+                self._kernel = first.stacked_kernel()
+        return self._kernel
+
+    def _release(self) -> None:
+        """Hand each follower its row of the stacked states back as its own ``state``."""
+        S, self._S = self._S, None
+        for i, p in enumerate(self.policies):
+            if p._stack is not None:
+                p._stack = None
+                p._state = S[i]
+
     def act(self, obs: np.ndarray) -> np.ndarray:
+        kernel = self._kernel if self._kernel is not _PENDING else self._stacked()
+        if kernel is not None:
+            o = np.ascontiguousarray(obs, dtype=np.float64)
+            if o.shape != self._shape:
+                raise ValueError(f"{self.name}: expected the followers' stacked observation of shape {self._shape}, "
+                                 f"got shape {o.shape}")
+            S = self._S
+            if S is None:  # the followers' own states (after a reset): stacked into one array
+                S = np.array([p.state for p in self.policies], dtype=np.float64)
+                for i, p in enumerate(self.policies):
+                    p._stack = (self, i)
+            u, self._S = kernel(o, S)
+            return u
         o = np.asarray(obs, dtype=np.float64)
         n = self.n_obs
         return np.concatenate([p.act(o[..., i * n:(i + 1) * n]) for i, p in enumerate(self.policies)], axis=-1)
 
     def __call__(self, obs: np.ndarray) -> np.ndarray:
         return self.act(obs)
+
+    def __getstate__(self) -> dict:
+        # the compiled call is not picklable: dropped, act() rebuilds it
+        state = self.__dict__.copy()
+        state.pop("_kernel", None)
+        return state
 
 
 class PerAgentPolicy:

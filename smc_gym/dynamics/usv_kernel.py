@@ -24,12 +24,18 @@ _wave_c = jit.njit(usv.wave)
 _deriv_c = jit.njit(usv.deriv)
 
 
-def _f(t, X, U, q):
-    """d/dt X: row i follower i's state (6,) under its tau U[i] (3,); q = usv.model_constants.
+def _f(t, X, U, qm):
+    """d/dt X: row i follower i's state (6,) under its tau U[i] (3,); qm = (usv.model_constants,
+    memo), memo (4,) = (t, ds tau_w(t)) of the last time seen.
 
-    tau_w(t) is computed once for all rows (the Python path memoises it per stage time).
+    tau_w(t) is computed once per distinct time for all rows (RK4's two midpoint stages share
+    one), as the Python path memoises it per stage time: the same floats.
     """
-    w = _wave_c(t, q[13], XP.sin, XP.cos)
+    q, m = qm
+    if t != m[0]:
+        m[1], m[2], m[3] = _wave_c(t, q[13], XP.sin, XP.cos)
+        m[0] = t
+    w = (m[1], m[2], m[3])
     out = np.empty_like(X)
     for i in range(X.shape[0]):
         x, u = X[i], U[i]
@@ -42,16 +48,16 @@ def _f(t, X, U, q):
 _f_c = jit.njit(_f)
 # its own name: numba caches by function name, and the hover kernel compiles the same closure code
 step_rows = jit.njit(jit.renamed(make_rk4_array(_f_c), "usv_rk4_rows"))
-"""``step_rows(t0, X, U, dt, n_sub, q) -> X'``: followers' states X (n, 6) advanced from t0 (s)
-by dt (s) in n_sub RK4 sub-steps under held body-frame taus U (n, 3)."""
+"""``step_rows(t0, X, U, dt, n_sub, qm) -> X'``: followers' states X (n, 6) advanced from t0 (s)
+by dt (s) in n_sub RK4 sub-steps under held body-frame taus U (n, 3); qm as :func:`_f` reads it."""
 
 _accel_c = jit.njit(usv.accel)
 
 
-def _accels(t, X, U, q):
+def _accels(t, X, U, qm):
     """Row i: follower i's etaddot (m/s^2, m/s^2, rad/s^2) at (t, X[i]) under U[i]
-    (docs/usv.md#measured-acceleration)."""
-    D = _f_c(t, X, U, q)
+    (docs/usv.md#measured-acceleration); qm as :func:`_f` reads it."""
+    D = _f_c(t, X, U, qm)
     out = np.empty((X.shape[0], 3))
     for i in range(X.shape[0]):
         a = _accel_c(math.cos(X[i, 2]), math.sin(X[i, 2]), (D[i, 3], D[i, 4], D[i, 5]), (X[i, 3], X[i, 4], X[i, 5]))
@@ -63,11 +69,14 @@ def _accels(t, X, U, q):
 accels = jit.njit(_accels)
 
 
-def _advance(t0, t1, X, U, dt, n_sub, q, bounds):
+def _advance(t0, t1, X, U, dt, n_sub, qa, bounds):
     """(X', A', code): states at t1 = t0 + dt, their accelerations, and 0 (finite), 1 (a
     non-finite state or acceleration) or 2 (a state beyond ``bounds``), checked in that
-    order like the pure-Python step."""
-    Y = step_rows(t0, X, U, dt, n_sub, q)
+    order like the pure-Python step. ``qa``: :func:`usv.model_constants` as a float array and
+    ``bounds`` (6,) an array too (an array argument unboxes in ~0.1 us, a tuple of 15 floats in ~1 us)."""
+    q = (qa[0], qa[1], qa[2], qa[3], qa[4], qa[5], qa[6], qa[7], qa[8], qa[9], qa[10], qa[11], qa[12], qa[13], qa[14])
+    qm = (q, np.full(4, math.nan))  # tau_w memo: no time seen yet
+    Y = step_rows(t0, X, U, dt, n_sub, qm)
     A = np.zeros((X.shape[0], 3))
     for v in Y.ravel():
         if not math.isfinite(v):
@@ -76,7 +85,7 @@ def _advance(t0, t1, X, U, dt, n_sub, q, bounds):
         for k in range(6):
             if abs(Y[i, k]) > bounds[k]:
                 return Y, A, 2
-    A = accels(t1, Y, U, q)
+    A = accels(t1, Y, U, qm)
     for v in A.ravel():
         if not math.isfinite(v):
             return Y, A, 1
@@ -92,17 +101,18 @@ def make_stepper(p: usv.USVParams, ds: float, dmode: int, dt: float, n_sub: int,
     floats) advanced from t0 to t1 = t0 + dt (s) under its held body-frame tau (3 floats),
     the accelerations at t1 (None on divergence) and the divergence reason (None,
     "non_finite" or "state_bounds"), with the episode's constants."""
-    q = tuple(float(v) for v in usv.model_constants(p, float(ds), dmode))
-    b = tuple(float(v) for v in bounds)
+    q = np.array(usv.model_constants(p, float(ds), dmode), dtype=np.float64)
+    if q.shape != (15,):  # _advance reads the 15 constants by position
+        raise ValueError(f"usv.model_constants gave {q.shape[0]} constants; the compiled step reads 15")
+    b = np.array(bounds, dtype=np.float64)
     # a partial of a module-level function: an env holding it pickles (no compiled object inside)
-    return partial(_step, q, b, dt, n_sub)
+    return partial(_step, q, b, float(dt), int(n_sub))
 
 
 def _step(q, b, dt, n_sub, t0: float, t1: float, xs: list, us: list):
-    """:func:`make_stepper`'s ``step`` with the episode's constants ``q`` and ``bounds`` b."""
-    X = np.array(xs, dtype=np.float64)
-    U = np.array(us, dtype=np.float64)
-    Y, A, code = advance(float(t0), float(t1), X, U, dt, n_sub, q, b)
+    """:func:`make_stepper`'s ``step`` with the episode's constants ``q`` and ``bounds`` b (arrays)."""
+    Y, A, code = advance(float(t0), float(t1), np.array(xs, dtype=np.float64), np.array(us, dtype=np.float64), dt,
+                         n_sub, q, b)
     return Y.tolist(), (A.tolist() if code == 0 else None), REASONS[code]
 
 
