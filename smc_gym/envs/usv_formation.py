@@ -436,7 +436,7 @@ class USVFormationParallelEnv(RenderedEnv, sp.EpisodeStep, ParallelEnv):
     def _infos(self) -> dict:
         """Per-agent info dicts. Their arrays (:data:`INFO_ARRAYS`) are views of one fresh float64
         buffer ``self._flat`` laid out key by key over the agents (state of usv_1, usv_2, ..., then
-        reference, ...): the single-agent view hands out a view per key (:meth:`stacked_infos`)."""
+        reference, ...): the single-agent view hands out a view per key (``_key_spans``)."""
         l0, l1, l2 = self._lead[0]
         ds, mode = self._ep.disturbance_scale, self._ep.deltad_mode
         tw = dyn.wave(self._t, ds, math.sin, math.cos)  # ds tau_w(t), the same for every follower
@@ -464,12 +464,6 @@ class USVFormationParallelEnv(RenderedEnv, sp.EpisodeStep, ParallelEnv):
             inf["disturbance_scale"] = ds
             inf["diverged"] = False
             out[agent] = inf
-        return out
-
-    def stacked_infos(self, out: dict) -> dict:
-        """``out`` with, per info array, that of all agents (agent after agent): views of the last infos' buffer."""
-        for key, span in self._key_spans:
-            out[key] = self._flat[span]
         return out
 
     def state(self) -> np.ndarray:

@@ -79,6 +79,8 @@ class USVFormationGymEnv(gym.Env):
         high = np.tile(self.par._act_high, self.n_followers)
         self._act_low, self._act_high = -high, high
         self._lo_list, self._hi_list = (-high).tolist(), high.tolist()
+        self._splits = tuple(slice(3 * i, 3 * i + 3) for i in range(self.n_followers))  # follower i's tau in the action
+        self._first = self.agents[0]
         self.action_space = spaces.Box(-high, high, dtype=np.float64)
         self.observation_space = spaces.Box(-np.inf, np.inf, shape=(self.n_obs * self.n_followers,), dtype=np.float64)
 
@@ -129,14 +131,17 @@ class USVFormationGymEnv(gym.Env):
                 f"{exc} (expected the {self.n_followers} followers' body-frame [tau_u, tau_v, tau_r] stacked in the "
                 f"order {self.agents})"
             ) from None
-        return [u[3 * i:3 * i + 3] for i in range(self.n_followers)]
+        return [u[s] for s in self._splits]
 
     def _stack(self, infos: dict) -> dict:
         """The per-agent infos concatenated in agent order: each array of all agents is one
-        view (:meth:`~USVFormationParallelEnv.stacked_infos`) of the buffer the per-agent
-        arrays view."""
-        first = infos[self.agents[0]]
-        out = self.par.stacked_infos({"t": first["t"], "diverged": first["diverged"]})
+        view of the buffer the per-agent arrays view (``_flat``, laid out key by key over the
+        agents: :meth:`~USVFormationParallelEnv._infos`)."""
+        first = infos[self._first]
+        out = {"t": first["t"], "diverged": first["diverged"]}
+        flat = self.par._flat
+        for key, span in self.par._key_spans:
+            out[key] = flat[span]
         out["disturbance_scale"] = first["disturbance_scale"]
         if "termination" in first:
             out["termination"] = first["termination"]

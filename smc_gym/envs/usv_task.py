@@ -148,28 +148,27 @@ class FormationTask:
         Returns ``(flat, zs)``: the flat list of all agents' observation components and
         z_i = eta_i - sum_j w_ij (eta_j + E_ij) per follower
         (docs/usv.md#graph-and-formation-errors)."""
-        nodes = [lead[:3]]  # (eta, etadot, a) of node j: 0 = the leader, j = follower j
+        # node j (0 = the leader, j = follower j): (eta, etadot + a as one list of 6)
+        nodes = [(lead[0], [*lead[1], *lead[2]])]
         cos, sin = xp.cos, xp.sin
         for x, a in zip(xs, accs):
             c, s = cos(x[2]), sin(x[2])  # etadot = R(psi) nu, body to earth (docs/usv.md#dynamics)
-            nodes.append((x[:3], [c * x[3] - s * x[4], s * x[3] + c * x[4], x[5]], a))
+            nodes.append((x[:3], [c * x[3] - s * x[4], s * x[3] + c * x[4], x[5], *a]))
         tail = [*lead[3], t]
         layout, pads = consts
         flat: list = []
         zs = []
         for i, slots in enumerate(layout):
-            eta, etad, a = nodes[i + 1]
+            eta, rest = nodes[i + 1]
             flat += eta
-            flat += etad
-            flat += a
+            flat += rest
             z0, z1, z2 = eta
             for j, w, e0, e1, e2, h0, h1, h2 in slots:
-                eta_j, etad_j, a_j = nodes[j]
+                eta_j, rest_j = nodes[j]
                 p0, p1, p2 = eta_j[0] + e0, eta_j[1] + e1, eta_j[2] + e2
                 z0, z1, z2 = z0 - w * p0, z1 - w * p1, z2 - w * p2
                 flat += (h0, h1, h2, p0, p1, p2)
-                flat += etad_j
-                flat += a_j
+                flat += rest_j
             flat += pads[i]
             flat += tail
             zs.append((z0, z1, z2))
