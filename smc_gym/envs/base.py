@@ -33,6 +33,7 @@ returned; nothing non-finite leaves the env.
 from __future__ import annotations
 
 import math
+from operator import le
 from typing import Any, ClassVar
 
 import gymnasium as gym
@@ -80,6 +81,8 @@ def action_list(action: Any, low: np.ndarray, high: np.ndarray, lo_list: list, h
     (same floats as the numpy clip; ``lo_list``/``hi_list`` are ``low``/``high`` as lists)."""
     if type(action) is np.ndarray and (action.dtype is F64 or action.dtype == F64) and action.shape == low.shape:
         u = action.tolist()
+        if all(map(le, lo_list, u)) and all(map(le, u, hi_list)):  # inside the Box (so finite): the clip is u
+            return u
         if not all(map(math.isfinite, u)):
             raise InvalidActionError(f"{env_id}: action must be finite, got {u}")
         return [lo if v < lo else (hi if v > hi else v) for v, lo, hi in zip(u, lo_list, hi_list)]
@@ -103,6 +106,7 @@ class SMCEnv(RenderedEnv, EpisodeStep, gym.Env):
     noise_dim: ClassVar[int] = 0  # standard-normal draws per step for the sensors
     state_bounds: ClassVar[tuple[float, ...] | None] = None  # |x_i| above this -> diverged
     info_arrays: ClassVar[tuple[tuple[str, int], ...]] = ()  # plant arrays of info: (name, size), see _info_values
+    info_after: ClassVar[tuple[tuple[str, int], ...]] = ()  # the same, placed after the _extra_info keys
     # the typed settings (smc_gym/envs/settings.py) and the {name: Param} table read from them
     settings_type: ClassVar[type[Settings]] = Settings
     schema: ClassVar[dict[str, Param]] = {}
@@ -151,7 +155,13 @@ class SMCEnv(RenderedEnv, EpisodeStep, gym.Env):
         # |x_i| above this ends the episode as diverged (1e300 where no bound is documented)
         self._bound_list = tuple(self.state_bounds) if self.state_bounds else (1e300,) * len(self.state_names)
         self._m = high.shape[0]
-        self._actuates = type(self)._actuate is not SMCEnv._actuate  # else the clipped action is the control
+        cls = type(self)
+        self._actuates = cls._actuate is not SMCEnv._actuate  # else the clipped action is the control
+        self._fused = False  # see reset
+        # hooks the plant leaves at their defaults are skipped on the hot path (same outputs)
+        self._terminates = cls._termination is not SMCEnv._termination
+        self._extra = cls._extra_info is not SMCEnv._extra_info
+        self._plant_arrays = cls.info_arrays + cls.info_after
         self._over: bool | None = None  # None: never reset; True: the episode has ended
         self._k = 0
         self._t = 0.0
@@ -181,7 +191,9 @@ class SMCEnv(RenderedEnv, EpisodeStep, gym.Env):
 
     def _make_stepper(self, ep):
         """Optional compiled RK4 of the plant, ``step(t0, x, u) -> x(t0 + dt)`` (a list), the
-        same floats as ``rk4(self._f, ...)``; None (the default) integrates in Python."""
+        same floats as ``rk4(self._f, ...)``; None (the default) integrates in Python. A stepper
+        with a ``step_actuated(t0, x, a, aux) -> (x', u, aux)`` method also runs the plant's
+        ``_actuate`` (the same floats) in that call, which the step then uses instead of both."""
         return None
 
     def _make_batch_stepper(self, ep_b, n: int):
@@ -211,8 +223,9 @@ class SMCEnv(RenderedEnv, EpisodeStep, gym.Env):
         """Task termination (e.g. the pole has fallen): a truthy value ends the episode."""
         return False
 
-    def _info_values(self) -> list:
-        """The values of the plant's ``info_arrays``, concatenated (they share info's buffer)."""
+    def _info_values(self, d: list) -> list:
+        """The values of the plant's ``info_arrays`` then ``info_after``, concatenated (they share
+        info's buffer); ``d``: the step's ``info["disturbance"]`` values."""
         return []
 
     def _extra_info(self) -> dict:
@@ -242,6 +255,8 @@ class SMCEnv(RenderedEnv, EpisodeStep, gym.Env):
         self._ep = self._sample_params(rng)
         self._f = self._deriv_fn(self._ep, SCALAR)
         self._stepper = self._make_stepper(self._ep)
+        # a stepper with step_actuated(t0, x, a, aux) -> (x', u, aux) also runs the actuators
+        self._fused = hasattr(self._stepper, "step_actuated")
         self._noise_block = None
         self._noise_i = 0
         self._k = 0
@@ -269,6 +284,9 @@ class SMCEnv(RenderedEnv, EpisodeStep, gym.Env):
     def _integrate(self, u, resetting):
         t0 = self._t
         aux = self._aux
+        if self._fused:  # the plant's compiled actuators + RK4 in one call (same floats)
+            x_new, u, aux = self._stepper.step_actuated(t0, self._x, u, aux)
+            return x_new, (u, aux)
         if self._actuates:
             u, aux = self._actuate(u, t0, aux, self._ep, SCALAR)
         if self._stepper is None:
@@ -287,12 +305,20 @@ class SMCEnv(RenderedEnv, EpisodeStep, gym.Env):
         self._t = t1 = self._k * self.dt
         self._u = u
         ep = self._ep
-        self._aux = aux = self._update_aux(aux, x_new, u, ep, self._noise() if self.noise_dim else None, SCALAR)
+        noise = None
+        if self.noise_dim:
+            block, i = self._noise_block, self._noise_i
+            if block is not None and i < NOISE_BLOCK:  # _noise's common case, one frame less
+                noise = block[i]
+                self._noise_i = i + 1
+            else:
+                noise = self._noise()
+        self._aux = aux = self._update_aux(aux, x_new, u, ep, noise, SCALAR)
         self._ref = ref = self._ref_obj(t1, SCALAR)
         # the outputs at t1
         comps = self._observe(t1, x_new, aux, u, ref, ep, SCALAR)
         reward = float(self._reward(t1, x_new, u, u_prev, ref, ep, SCALAR))
-        terminated = self._termination(x_new, ref, SCALAR)
+        terminated = self._termination(x_new, ref, SCALAR) if self._terminates else False
         # a finite sum has finite terms (inf/NaN propagate); an overflowing one is checked term by term
         if not math.isfinite(sum(comps, reward)) and not (all(map(math.isfinite, comps)) and math.isfinite(reward)):
             return None, 0.0, False, True
@@ -359,8 +385,13 @@ class SMCEnv(RenderedEnv, EpisodeStep, gym.Env):
         x, r = self._x, self._ref[0]
         d = self._disturbance(self._t, x, u, self._ep, SCALAR)
         # one float64 buffer, handed out as views (one array call instead of one per array)
-        flat = np.array([*x, *r, *u, *d, *self._info_values()], dtype=F64)
-        i, j, k = len(x), len(x) + len(r), len(x) + len(r) + len(u)
+        if self._plant_arrays:
+            flat = np.array([*x, *r, *u, *d, *self._info_values(d)], dtype=F64)
+        else:
+            flat = np.array([*x, *r, *u, *d], dtype=F64)
+        i = len(x)
+        j = i + len(r)
+        k = j + len(u)
         m = k + len(d)
         info = {
             "t": self._t if t is None else t,
@@ -370,10 +401,17 @@ class SMCEnv(RenderedEnv, EpisodeStep, gym.Env):
             "disturbance": flat[k:m],
             "diverged": False,
         }
-        for name, size in self.info_arrays:
-            info[name] = flat[m:m + size]
-            m += size
-        info.update(self._extra_info())
+        if self._plant_arrays:
+            for name, size in self.info_arrays:
+                info[name] = flat[m:m + size]
+                m += size
+            if self._extra:
+                info.update(self._extra_info())
+            for name, size in self.info_after:
+                info[name] = flat[m:m + size]
+                m += size
+        elif self._extra:
+            info.update(self._extra_info())
         return info
 
     # -------------------------------------------------------------------------- rendering

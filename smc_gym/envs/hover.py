@@ -386,7 +386,7 @@ class QuanserHoverEnv(SMCEnv):
             return g + [z, z, z]
         return g + hv.gravity_torque(x[0], x[1], self._mass_on(t) * self._magl, xp)
 
-    def _info_values(self):
+    def _info_values(self, d):
         return self._aux[6:10]  # info["voltage"]
 
     def _extra_info(self):

@@ -140,6 +140,7 @@ class QTRAttitudeEnv(SMCEnv):
     default_substeps = 1
     noise_dim = 3
     state_bounds = (0.5 * math.pi, 1e3, 0.5 * math.pi, 1e3, 0.5 * math.pi, 1e3)
+    info_after = (("sigma_true", 3),)  # the true lumped disturbance (rad/s^2), disturbance[:3]
     settings_type = QTRSettings  # smc_gym/envs/settings.py: every setting, its type, range and unit
     schema = QTRSettings.schema()
 
@@ -263,10 +264,8 @@ class QTRAttitudeEnv(SMCEnv):
         ds, da = self._scales(ep)
         return qd.composite_disturbance(t, x, u, self._dist_cache[1], self._nom_model, ds, da, SCALAR if xp is None else xp)
 
-    def _info(self, control=None, t=None) -> dict:
-        info = super()._info(control, t)
-        info["sigma_true"] = info["disturbance"][:3].copy()
-        return info
+    def _info_values(self, d):
+        return d[:3]  # info["sigma_true"] (rad/s^2), after the _extra_info keys (info_after)
 
     def _extra_info(self):
         return {"inertia_scale": self._ep.inertia_scale, "disturbance_scale": self._ep.disturbance_scale}

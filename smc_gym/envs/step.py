@@ -31,6 +31,7 @@ ended envs after it in ``SAME_STEP``.
 from __future__ import annotations
 
 import math
+from operator import le
 
 import gymnasium as gym
 import numpy as np
@@ -54,6 +55,8 @@ def divergence(x, bounds, xp=SCALAR):
     ``(non_finite, beyond)`` over the envs, ``beyond`` only for finite states.
     """
     if xp.scalar:
+        if all(map(le, map(abs, x), bounds)):  # |v| <= b: the common case in C (NaN fails it too)
+            return None
         for v, b in zip(x, bounds):
             if not -b <= v <= b:
                 return BEYOND_BOUNDS if all(map(math.isfinite, x)) else NON_FINITE

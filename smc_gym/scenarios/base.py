@@ -157,12 +157,26 @@ class SineReference(Reference):
         if not self.offset:
             object.__setattr__(self, "offset", (0.0,) * n)
         _channels("SineReference", amplitude=self.amplitude, omega=self.omega, phase=self.phase, offset=self.offset)
+        # per channel (omega, phase, amplitude, offset, a w, -a w^2) for one env: the products
+        # as __call__ groups them ((a * w) * c, ((-a * w) * w) * s), so the same floats
+        object.__setattr__(self, "_scalar_terms", tuple(
+            (w, ph, a, off, a * w, -a * w * w)
+            for a, w, ph, off in zip(self.amplitude, self.omega, self.phase, self.offset)))
 
     @property
     def n(self) -> int:
         return len(self.amplitude)
 
     def __call__(self, t, xp=SCALAR):
+        if xp is SCALAR:  # one env, every step: math directly, the constant products precomputed
+            r, rd, rdd = [], [], []
+            for w, ph, a, off, aw, maww in self._scalar_terms:
+                arg = w * t + ph
+                s = math.sin(arg)
+                r.append(a * s + off)
+                rd.append(aw * math.cos(arg))
+                rdd.append(maww * s)
+            return r, rd, rdd
         r, rd, rdd = [], [], []
         for a, w, ph, off in zip(self.amplitude, self.omega, self.phase, self.offset):
             arg = w * t + ph
