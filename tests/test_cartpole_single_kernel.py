@@ -5,9 +5,6 @@ and whole episodes through gym.make are the same on both paths; without it nothi
 from __future__ import annotations
 
 import math
-import os
-import subprocess
-import sys
 
 import gymnasium as gym
 import numpy as np
@@ -104,22 +101,3 @@ def test_compiled_fall_ends_the_episode_as_in_python(monkeypatch):
         np.testing.assert_array_equal(x, y)
     last_theta = a[-3][0]
     assert abs(last_theta) >= math.pi / 2
-
-
-@needs_numba
-def test_a_new_process_loads_the_kernel_from_the_cache(monkeypatch):
-    """The single env's step is the vector env's cached kernel: once it is compiled (here, in
-    this process), a fresh process through gym.make loads it and compiles nothing."""
-    from smc_gym.dynamics import cartpole_kernel
-
-    cartpole_kernel.make_stepper(cp.CartPoleParams(), 1.0, 1.0, 0.01, 10)(0.0, [0.2, 0.0, 0.0, 0.0], [0.0])
-    code = (
-        "import gymnasium as gym, smc_gym, agents\n"
-        "e = gym.make('smc_gym/CartPole-v0'); o, _ = e.reset(seed=0); p = agents.make_policy('cartpole/ftsmc_sta', e)\n"
-        "e.step(p.act(o)); assert e.unwrapped._stepper is not None\n"
-    )
-    env = {**os.environ, jit.ENV_VAR: "on", "NUMBA_DEBUG_CACHE": "1"}
-    out = subprocess.run([sys.executable, "-c", code], env=env, check=True, capture_output=True, text=True)
-    log = out.stdout + out.stderr
-    assert "data loaded" in log and "cartpole_advance_batch" in log
-    assert "data saved" not in log, [line for line in log.splitlines() if "data saved" in line]

@@ -60,9 +60,11 @@ def _check_finished(out: Path, algo_cls, total: int = TOTAL) -> dict:
     return meta
 
 
-def test_sigterm_saves_checkpoint_exits_and_resumes(tmp_path):
-    from stable_baselines3 import PPO
-
+@pytest.mark.slow
+def test_sigterm_saves_checkpoint_exits_and_resumes(tmp_path, request):
+    PPO = _slow_only(request, "PPO", "superseded in CI by tests/test_resume_exact.py::test_ppo_sigterm_stops_at_rollout_"
+                     "boundary_and_resumes_bit_identical and tests/test_train_native.py's SIGTERM tests (the same handler, "
+                     "weights equal after resume); this one signals a child smc-train process: run with -m slow")
     out = tmp_path / "run"
     proc = _start(out)
     _wait_for_checkpoint(out, proc)

@@ -9,7 +9,7 @@ from smc_gym import jit
 from smc_gym.backend import SCALAR
 from smc_gym.disturbances.sensors import quantize
 from smc_gym.dynamics import hover as hv
-from smc_gym.envs.attitude import REFERENCE_OBS_NAMES
+from smc_gym.envs.attitude import MEASURED_ANGLE_NAMES, REFERENCE_OBS_NAMES
 from smc_gym.envs.base import SMCEnv
 from smc_gym.envs.settings import HoverSettings
 from smc_gym.errors import ConfigError
@@ -172,7 +172,7 @@ class QuanserHoverEnv(SMCEnv):
     plant = "hover"
     state_names = ("phi [rad]", "theta [rad]", "psi [rad]", "phidot [rad/s]", "thetadot [rad/s]", "psidot [rad/s]")
     obs_names = (
-        "phi_m [rad]", "theta_m [rad]", "psi_m [rad]",
+        *MEASURED_ANGLE_NAMES,
         "phidot_m [rad/s]", "thetadot_m [rad/s]", "psidot_m [rad/s]",
         *REFERENCE_OBS_NAMES,
         "V1 [V]", "V2 [V]", "V3 [V]", "V4 [V]",

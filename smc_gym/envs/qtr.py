@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from smc_gym import jit
 from smc_gym.backend import SCALAR
 from smc_gym.dynamics import qtr as qd
-from smc_gym.envs.attitude import REFERENCE_OBS_NAMES
+from smc_gym.envs.attitude import MEASURED_ANGLE_NAMES, REFERENCE_OBS_NAMES
 from smc_gym.envs.base import SMCEnv
 from smc_gym.envs.settings import NO_CLIP_BOUND, QTRSettings  # noqa: F401 - NO_CLIP_BOUND re-exported
 
@@ -130,7 +130,7 @@ class QTRAttitudeEnv(SMCEnv):
     plant = "qtr"
     state_names = ("phi [rad]", "p [rad/s]", "theta [rad]", "q [rad/s]", "psi [rad]", "r [rad/s]")
     obs_names = (
-        "phi_m [rad]", "theta_m [rad]", "psi_m [rad]",
+        *MEASURED_ANGLE_NAMES,
         *REFERENCE_OBS_NAMES,
         "L_prev [N m]", "M_prev [N m]", "N_prev [N m]",
     )
