@@ -16,15 +16,16 @@ import gymnasium as gym
 import numpy as np
 import pytest
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
+from helpers import usv_edge_scenario as _edge_scenario
 
 import smc_gym  # noqa: F401
 
 try:
     from tests.test_env_contract import _available
-    from tests.test_usv_vector import _edge_scenario, _equal
+    from tests.test_usv_vector import _equal
 except ImportError:  # pragma: no cover
     from test_env_contract import _available
-    from test_usv_vector import _edge_scenario, _equal
+    from test_usv_vector import _equal
 
 SAME, NEXT, OFF = AutoresetMode.SAME_STEP, AutoresetMode.NEXT_STEP, AutoresetMode.DISABLED
 TOL = dict(rtol=1e-12, atol=1e-12)
