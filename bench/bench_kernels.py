@@ -63,6 +63,7 @@ def worker(name: str, seconds: float, repeats: int) -> dict:
     env.step(a)
     first = time.perf_counter() - t0
     u = env.unwrapped
+    u = getattr(u, "par", u)  # the USV single-agent view steps its parallel env
     facts = {"first_step_s": first, "stepper": getattr(u, "_stepper", None) is not None}
     if pol is None:
         def step():
@@ -72,7 +73,9 @@ def worker(name: str, seconds: float, repeats: int) -> dict:
 
         facts["us"] = _median_us(step, seconds, repeats)
     else:
-        facts["kernel_law"] = getattr(type(pol), "kernel_law", None) is not None
+        # the class that owns the law declares it (a USV policy: its per-follower policies)
+        owners = [type(pol)] + [type(p) for p in getattr(pol, "policies", ())]
+        facts["kernel_law"] = any(getattr(c, "kernel_law", None) is not None for c in owners)
         facts["us"] = _median_us(lambda: pol.act(obs), seconds, repeats)
     return facts
 
@@ -114,7 +117,8 @@ def main(argv=None) -> int:
         "`env:<id>` rows time `env.step` with a fixed action (the plant's compiled RK4 or the pure one);",
         "the other rows time `policy.act(obs)` of a scripted baseline. First step: a fresh process's",
         "import + make + reset + act + step, numba cache warm. Break-even: the extra start-up of the",
-        "compiled process divided by the time it saves per call.", "",
+        "compiled process divided by the time it saves per call (numba's own import, ~0.7 s of that",
+        "extra, is paid once per process whatever number of kernels it loads).", "",
         "| what | kernel | compiled (us) | pure (us) | first step compiled (s) | first step pure (s) | break-even |",
         "| --- | --- | ---: | ---: | ---: | ---: | ---: |",
     ]
