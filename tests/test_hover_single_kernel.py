@@ -1,6 +1,6 @@
 """The hover env's single-env compiled step (smc_gym.dynamics.hover_kernel.Stepper): actuators
 and RK4 in one call give the pure-Python hooks' floats, bit for bit, in every actuator setting;
-the stepper hands out its memo only for the state it advanced and integrates any other input."""
+and the stepper alone integrates the plant under a given input with the same floats."""
 
 from __future__ import annotations
 
@@ -47,14 +47,12 @@ def test_compiled_actuate_and_step_equal_python(monkeypatch, scenario, kwargs):
         aux = rng.uniform(-3.0, 3.0, 10).tolist()
         a = (rng.uniform(-1.5, 1.5, m) * np.minimum(hi, 30.0)).tolist()  # beyond the clip too
         u_py, aux_py, x_py = _python_step(env, t, x, a, aux)
-        env._aux, env._x = aux, x
-        u_c, aux_c = env._actuate(a, t, aux, env._ep, SCALAR)  # the compiled path (aux is env._aux)
-        assert u_c.memo is not None and u_py.memo is None
+        x_c, u_c, aux_c = st.step_actuated(t, x, a, aux)  # the compiled path: actuators + RK4
         assert list(u_c) == list(u_py) and u_c.mass_on == u_py.mass_on
         assert aux_c == aux_py
-        assert st(t, x, u_c) == x_py  # the memo
-        assert st(t, list(x), u_c) == x_py  # another list: integrated again, same floats
-        assert st(t, x, u_py) == x_py  # no memo
+        assert x_c == x_py
+        assert st(t, x, u_c) == x_py  # the plant alone, under the compiled input
+        assert st(t, x, u_py) == x_py  # and under the Python one
 
 
 def test_motor_voltages_array_equal_scalar():

@@ -225,12 +225,10 @@ class PlantInput(list):
     A list (so it is exactly what ``info["control"]`` reports, 3 values) that also carries
     the step's event decision ``mass_on`` (0/1, decided from t_k in the env's ``_actuate``)
     into the derivative closure: RK4 evaluates the closure at stage times, which cannot tell
-    t_k + dt of step k from t_(k+1) of step k+1. ``memo``: None, or ``(t0, x, x')`` when the
-    compiled step (:mod:`smc_gym.dynamics.hover_kernel`) already advanced the state list x
-    from t0 (s) to x' in the same call as the actuators.
+    t_k + dt of step k from t_(k+1) of step k+1.
     """
 
-    __slots__ = ("mass_on", "memo")
+    __slots__ = ("mass_on",)
 
 
 class PlantRHS:

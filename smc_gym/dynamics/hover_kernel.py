@@ -159,11 +159,11 @@ def make_stepper(q: tuple, act: tuple, dt: float, n_sub: int):
 
 
 class Stepper:
-    """The env's compiled plant step. ``actuate(t0, x, a, aux)`` is the env's ``_actuate`` on
-    its own state (``step_actuated`` also returns x'): actuators and RK4 in one :func:`plant_step` call, returning the
-    :class:`~smc_gym.dynamics.hover.PlantInput` (with the new state in its ``memo``) and aux
-    with the applied voltages; ``stepper(t0, x, u) -> x'`` (lists) is the base step's
-    integration, which hands out that memo (or, for any other input, runs the plant alone).
+    """The env's compiled plant step: ``step_actuated(t0, x, a, aux) -> (x', u, aux')`` runs
+    the env's ``_actuate`` and the RK4 of the plant in one :func:`plant_step` call (the base
+    env's one-call integration, :meth:`smc_gym.envs.base.SMCEnv._integrate`); ``stepper(t0, x,
+    u) -> x'`` (lists) integrates the plant alone under a given
+    :class:`~smc_gym.dynamics.hover.PlantInput`.
 
     An object (no compiled function inside), so that an env holding it pickles; the compiled
     kernels are module globals, found again on loading."""
@@ -176,24 +176,15 @@ class Stepper:
         self.A_plant[0] = 2.0
         self.voltage = bool(A[0] == 1.0)
 
-    def actuate(self, t0, x, a, aux):
-        return self.step_actuated(t0, x, a, aux)[1:]
-
     def step_actuated(self, t0, x, a, aux):
-        """``(x', u, aux)``: the new state as well (the base env's one-call integration,
-        :meth:`smc_gym.envs.base.SMCEnv._integrate`)."""
+        """``(x', u, aux')``: the env's actuators and the plant's RK4 from the state list x."""
         r = plant_step(t0, x[0], x[1], x[2], x[3], x[4], x[5], a[0], a[1], a[2], a[3] if self.voltage else 0.0,
                        aux[6], aux[7], aux[8], aux[9], self.A, self.C, self.P)
         u = hover.PlantInput(r[:3])
         u.mass_on = r[3]
-        x1 = list(r[8:])
-        u.memo = (t0, x, x1)
-        return x1, u, [aux[0], aux[1], aux[2], aux[3], aux[4], aux[5], r[4], r[5], r[6], r[7]]
+        return list(r[8:]), u, [aux[0], aux[1], aux[2], aux[3], aux[4], aux[5], r[4], r[5], r[6], r[7]]
 
     def __call__(self, t0, x, u):
-        m = u.memo
-        if m is not None and m[1] is x and m[0] == t0:
-            return m[2]
         r = plant_step(t0, x[0], x[1], x[2], x[3], x[4], x[5], u[0], u[1], u[2], u.mass_on, 0.0, 0.0, 0.0, 0.0,
                        self.A_plant, self.C, self.P)
         return list(r[8:])

@@ -6,7 +6,6 @@ import math
 from dataclasses import dataclass
 
 from smc_gym import jit
-from smc_gym.backend import SCALAR
 from smc_gym.disturbances.sensors import quantize
 from smc_gym.dynamics import hover as hv
 from smc_gym.envs.attitude import MEASURED_ANGLE_NAMES, REFERENCE_OBS_NAMES
@@ -319,11 +318,9 @@ class QuanserHoverEnv(SMCEnv):
 
         aux = [Theta_m (3), Thetadot_m (3), applied V (4)]; returns the body torque of the
         applied voltages (a :class:`PlantInput`, with the added-mass decision) and aux with
-        the new applied voltages. Compiled (the env's own step from its state): the actuators
-        and the plant's RK4 in one call, the new state kept in the PlantInput for the stepper.
+        the new applied voltages. With the jit on, the env's own step runs the same rules
+        compiled, with the plant's RK4, in one call (``hover_kernel.Stepper.step_actuated``).
         """
-        if xp is SCALAR and aux is getattr(self, "_aux", None) and self._stepper is not None:
-            return self._stepper.actuate(t, self._x, u, aux)
         p = self._nominal
         if self._torque_mode:
             V = hv.allocate(self._T_cmd, u[0], u[1], u[2], p.l, p.Kf, p.Kt, p.yaw_sign)
@@ -334,7 +331,6 @@ class QuanserHoverEnv(SMCEnv):
         _, tp, tt, ty = hv.body_torques(V[0], V[1], V[2], V[3], p.l, p.Kf, p.Kt, p.yaw_sign)
         out = PlantInput((tp, tt, ty))
         out.mass_on = self._mass_on(t)
-        out.memo = None
         return out, [aux[0], aux[1], aux[2], aux[3], aux[4], aux[5], V[0], V[1], V[2], V[3]]
 
     def _mass_on(self, t):
